@@ -9,7 +9,7 @@ stays cheap (no OpenCV, scikit-learn or rosbags until they are used).
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from labeltools._lazy import LazyExports
 from labeltools._version import __version__
@@ -80,12 +80,6 @@ __all__ = [
 ]
 
 
-_EXPORTS = LazyExports(__name__, _LAZY_ATTRS, modules=_SUBMODULES, names=__all__)
-
-
-def __getattr__(name: str) -> Any:
-    return _EXPORTS.get(name)
-
-
-def __dir__() -> list[str]:
-    return _EXPORTS.dir()
+__getattr__, __dir__ = LazyExports(
+    __name__, _LAZY_ATTRS, modules=_SUBMODULES, names=__all__
+).hooks()

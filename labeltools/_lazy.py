@@ -9,14 +9,15 @@ only when a function needing them runs).
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 __all__ = ["LazyExports"]
 
 
 class LazyExports:
-    """``get(name)`` and ``dir()`` for the module-level ``__getattr__`` / ``__dir__``.
+    """``get(name)`` and ``dir()`` for the module-level ``__getattr__`` / ``__dir__`` (see
+    :meth:`hooks`).
 
     Args:
         package: the package's ``__name__``.
@@ -53,3 +54,7 @@ class LazyExports:
     def dir(self) -> list[str]:
         """Every public name and submodule, sorted."""
         return sorted(self.names | self.modules)
+
+    def hooks(self) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+        """The package's ``__getattr__`` and ``__dir__``: ``__getattr__, __dir__ = ....hooks()``."""
+        return self.get, self.dir

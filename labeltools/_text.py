@@ -6,17 +6,23 @@ bytes is cut to :func:`brief` length so one bad line cannot flood the message.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 from labeltools.errors import InputError
 
-__all__ = ["brief", "read_text"]
+__all__ = ["brief", "counted", "read_text"]
 
 
 def brief(v: object) -> str:
     """``repr(v)`` cut to about 40 characters (a user's value, quoted in a message)."""
     r = repr(v)
     return r if len(r) <= 40 else r[:37] + "..."
+
+
+def counted(counts: Iterable[tuple[int, str]], sep: str = ", ") -> str:
+    """``"3 zero, 2 dup"`` from ``(3, "zero"), (2, "dup"), (0, "inversions")``: non-zero ones."""
+    return sep.join(f"{n} {what}" for n, what in counts if n)
 
 
 def read_text(

@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias, get_args
 
 import numpy as np
 
@@ -68,16 +68,7 @@ Check: TypeAlias = Literal[
     "leakage",
 ]
 #: The order problems are listed in.
-CHECKS: tuple[Check, ...] = (
-    "dataset",
-    "card-counts",
-    "image-missing",
-    "image-corrupt",
-    "split-overlap",
-    "image-shared",
-    "split-name",
-    "leakage",
-)
+CHECKS: tuple[Check, ...] = get_args(Check)
 _KNOWN_SPLITS = ("train", "val", "test")
 _NS = 1_000_000_000
 

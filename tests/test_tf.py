@@ -386,7 +386,7 @@ def test_unknown_frame_suggests_a_close_name() -> None:
 
 def test_bad_arguments() -> None:
     tree = nav_tree()
-    with pytest.raises(ParameterError, match="integer nanoseconds"):
+    with pytest.raises(TypeError, match="integer nanoseconds"):
         tree.lookup("map", "odom", 0.5)
     with pytest.raises(ParameterError, match="max_gap_ns"):
         tree.lookup("map", "odom", 0, max_gap_ns=0)
@@ -394,7 +394,7 @@ def test_bad_arguments() -> None:
         tree.lookup("map", "odom", 0, missing="drop")  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="must be"):
         TfTree.from_transforms(["a"], ["b"], [0], np.zeros((1, 2)), [[1, 0, 0, 0]])
-    with pytest.raises(ParameterError, match="integer nanoseconds"):
+    with pytest.raises(TypeError, match="integer nanoseconds"):
         TfTree.from_transforms(["a"], ["b"], [0.0], np.zeros((1, 3)), [[1, 0, 0, 0]])
 
 

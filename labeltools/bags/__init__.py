@@ -6,7 +6,7 @@ extraction. The only package importing rosbags and mcap, inside functions: impor
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from labeltools._lazy import LazyExports
 
@@ -115,7 +115,7 @@ __all__ = [
 ]
 
 
-_EXPORTS = LazyExports(
+__getattr__, __dir__ = LazyExports(
     __name__,
     {
         **_HOMES,
@@ -125,12 +125,4 @@ _EXPORTS = LazyExports(
     },
     modules=("raw",),
     names=__all__,
-)
-
-
-def __getattr__(name: str) -> Any:
-    return _EXPORTS.get(name)
-
-
-def __dir__() -> list[str]:
-    return _EXPORTS.dir()
+).hooks()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -15,6 +16,19 @@ import click
 from labeltools._typing import StepReport
 
 F = TypeVar("F", bound=Callable[..., Any])
+T = TypeVar("T")
+
+
+def options_of(cls: type[T], params: dict[str, Any], **fixed: Any) -> T:
+    """The options object ``cls`` (a dataclass) from the command's parameters.
+
+    Flags are named as the fields they set, so every parameter named as a field of ``cls``
+    is taken out of ``params`` (what is left goes to the library call); ``fixed`` gives the
+    fields a flag does not map one to one.
+    """
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    taken = {k: params.pop(k) for k in list(params) if k in names}
+    return cls(**taken, **fixed)
 
 
 class Finite(click.FloatRange):

@@ -10,19 +10,21 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from labeltools.bags.images import DEFAULT_IMAGE_FORMAT, IMAGE_FORMATS, JPEG_QUALITY, ImageFormat
+from labeltools._text import counted
+from labeltools.bags.images import DEFAULT_IMAGE_FORMAT, IMAGE_FORMATS, JPEG_QUALITY
 from labeltools.cli._common import (
     MS_LIMIT,
     Finite,
     finite,
     milliseconds,
+    options_of,
     output_option,
     overwrite_option,
     progress,
     report_done,
     show_progress,
 )
-from labeltools.sync.options import MATCH_MODES, MatchMode, MatchOptions
+from labeltools.sync.options import MATCH_MODES, MatchOptions
 
 if TYPE_CHECKING:
     from labeltools.bags import BagInfo, TopicStats
@@ -149,16 +151,10 @@ def _stamps(t: TopicStats) -> str:
     text = _range(t.stamp_start_ns, t.stamp_end_ns)
     if t.stamp_clock == "sim":
         text += " (sim time)"
-    flags = [
-        f"{n} {what}"
-        for n, what in (
-            (t.zero_stamps, "zero"),
-            (t.duplicate_stamps, "dup"),
-            (t.inversions, "inversions"),
-        )
-        if n
-    ]
-    return text + (f" [{', '.join(flags)}]" if flags else "")
+    flags = counted(
+        ((t.zero_stamps, "zero"), (t.duplicate_stamps, "dup"), (t.inversions, "inversions"))
+    )
+    return text + (f" [{flags}]" if flags else "")
 
 
 _FORMATS = {
@@ -357,22 +353,14 @@ MAX_AGE_PENALTY = 1e6
 @output_option("Dataset directory to create (must not exist unless --overwrite).")
 @overwrite_option
 def bag_extract(
+    *,
     bags: tuple[str, ...],
     image_topic: str,
-    pose_topic: str,
-    mode: MatchMode,
-    age_penalty: float,
-    max_interval_ns: int | None,
-    queue_size: int | None,
-    flush: bool,
-    max_gap_ns: int,
-    tf_frames: str | None,
-    image_format: ImageFormat,
-    jpeg_quality: int,
     merge: bool,
     typedefs: tuple[str, ...],
     output: str,
     overwrite: bool,
+    **params: Any,
 ) -> None:
     """Match images with poses in BAGS and write them as a dataset.
 
@@ -389,14 +377,7 @@ def bag_extract(
     from labeltools.bags import extract, open_bag
 
     defs = _typedefs(typedefs)
-    match = MatchOptions(
-        mode=mode,
-        age_penalty=age_penalty,
-        max_interval_ns=max_interval_ns,
-        queue_size=queue_size,
-        flush=flush,
-        max_gap_ns=max_gap_ns,
-    )
+    match = options_of(MatchOptions, params)
     items: list[Any] = [list(bags)] if merge else list(bags)
     total: int | None = None
     if show_progress():
@@ -409,13 +390,10 @@ def bag_extract(
             items,
             output,
             image_topic=image_topic,
-            pose_topic=pose_topic,
             match=match,
-            tf_frames=tf_frames,
-            image_format=image_format,
-            jpeg_quality=jpeg_quality,
             typedefs=defs,
             overwrite=overwrite,
             progress=update,
+            **params,
         )
     report_done(report)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from labeltools.cli._common import output_option, overwrite_option, progress, report_done
@@ -40,11 +42,9 @@ def report(
     *,
     dataset: str,
     compare: str | None,
-    predictions: str | None,
-    max_points: int,
-    seed: int,
     output: str,
     overwrite: bool,
+    **params: Any,
 ) -> None:
     """Write a visual report of DATASET: one self-contained index.html plus the PNGs.
 
@@ -69,10 +69,8 @@ def report(
             ds,
             output,
             compare=other,
-            predictions=predictions,
             overwrite=overwrite,
-            max_points=max_points,
-            seed=seed,
             progress=update,
+            **params,
         )
     report_done(result)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import click
 
@@ -53,18 +54,13 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
 @click.pass_context
 def split(
     ctx: click.Context,
+    /,
     *,
     dataset: str,
-    test: float,
-    val: float,
     folds: int | None,
-    by: str,
-    block_s: float,
-    gap_s: float,
-    stratify: str | None,
-    seed: int,
     output: str,
     overwrite: bool,
+    **params: Any,
 ) -> None:
     """Assign frames to train/val/test (or K folds) in groups that do not leak.
 
@@ -90,17 +86,5 @@ def split(
         ]
         if given:
             raise click.UsageError(f"--folds cannot be combined with {' and '.join(given)}")
-    out, report = split_dataset(
-        dataset,
-        output,
-        test=test,
-        val=val,
-        folds=folds,
-        by=by,  # type: ignore[arg-type]
-        block_s=block_s,
-        gap_s=gap_s,
-        stratify=stratify,
-        seed=seed,
-        overwrite=overwrite,
-    )
+    out, report = split_dataset(dataset, output, folds=folds, overwrite=overwrite, **params)
     report_done(report, wrote=out)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from labeltools.cli._common import (
@@ -59,12 +61,9 @@ def sync_cmd(
     frames: str,
     poses: str,
     times: str | None,
-    offset_ms: float,
-    max_gap_ms: float,
-    sequence: str | None,
-    skip_bad_images: bool,
     output: str,
     overwrite: bool,
+    **params: Any,
 ) -> None:
     """Give every onboard frame in FRAMES the overhead pose at its capture time.
 
@@ -93,12 +92,9 @@ def sync_cmd(
             onboard,
             poses,
             output,
-            offset_ms=offset_ms,
-            max_gap_ms=max_gap_ms,
             times=times,
-            sequence=sequence,
-            skip_bad_images=skip_bad_images,
             overwrite=overwrite,
             progress=update,
+            **params,
         )
     report_done(report, wrote=out)

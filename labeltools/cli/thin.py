@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from labeltools.cli._common import finite, output_option, overwrite_option, report_done
@@ -39,13 +41,9 @@ from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
 def thin(
     *,
     dataset: str,
-    threshold: int,
-    cell: float | None,
-    yaw_bins: int,
-    by_sequence: bool,
-    seed: int | None,
     output: str,
     overwrite: bool,
+    **params: Any,
 ) -> None:
     """Cap the frames per grid cell of (x, y) x heading at --threshold.
 
@@ -60,14 +58,5 @@ def thin(
       labeltools thin raw/ --threshold 20 -o thinned/
       labeltools thin raw/ --threshold 5 --cell 100 --yaw-bins 1 -o thinned/
     """
-    out, report = thin_dataset(
-        dataset,
-        output,
-        threshold=threshold,
-        cell=cell,
-        yaw_bins=yaw_bins,
-        by_sequence=by_sequence,
-        seed=seed,
-        overwrite=overwrite,
-    )
+    out, report = thin_dataset(dataset, output, overwrite=overwrite, **params)
     report_done(report, wrote=out)

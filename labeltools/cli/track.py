@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from labeltools.cli._common import (
     finite,
     milliseconds,
+    options_of,
     output_option,
     overwrite_option,
     progress,
@@ -88,14 +91,10 @@ def aruco_track(
     arena: str,
     camera: str | None,
     times: str | None,
-    max_gap_ms: float,
-    max_speed_m_s: float,
-    max_yaw_rate_deg_s: float,
-    calib_frames: int,
     no_roi: bool,
-    naive_floor: bool,
     output: str,
     overwrite: bool,
+    **params: Any,
 ) -> None:
     """Track the robot marker in an overhead VIDEO (a video file or a directory of images).
 
@@ -119,14 +118,7 @@ def aruco_track(
     inputs = [p for p in (video, arena, camera, times) if p is not None]
     # Fail before the long run, not after it.
     check_output(output, overwrite=overwrite, inputs=inputs, kind="poses")
-    config = TrackConfig(
-        max_gap_ms=max_gap_ms,
-        max_speed_m_s=max_speed_m_s,
-        max_yaw_rate_deg_s=max_yaw_rate_deg_s,
-        calib_frames=calib_frames,
-        roi=not no_roi,
-        naive_floor=naive_floor,
-    )
+    config = options_of(TrackConfig, params, roi=not no_roi)
     # The report carries the tracking's warnings; the frame reader logs its own (a video
     # shorter than its header says), shown as notes too.
     with (

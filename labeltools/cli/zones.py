@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import (
+    finite,
+    options_of,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 from labeltools.zones import DEFAULT_FEATURES, ZoneOptions
 
 #: The command's defaults are the library's (one place to change them).
@@ -137,13 +146,7 @@ def split_rooms(
     axis: str,
     features: str,
     neighbors: int,
-    sample: int,
-    seed: int,
-    cell: float | None,
-    yaw_scale: float | None,
-    max_representatives: int,
-    prefer_fewer: float,
-    min_zone_frames: int,
+    **params: Any,
 ) -> None:
     """Split every room of DATASET into zones; write the `zone` column and zones.json.
 
@@ -169,17 +172,12 @@ def split_rooms(
         raise click.BadParameter(
             f"--k-max {k_max} is smaller than --k-min {k_min}", param_hint="'--k-max'"
         )
-    options = ZoneOptions(
+    options = options_of(
+        ZoneOptions,
+        params,
         k_range=(k_min, k_max),
         axis=None if axis == "none" else cast(Axis, axis),
         n_neighbors=neighbors,
-        sample=sample,
-        seed=seed,
-        cell=cell,
-        yaw_scale=yaw_scale,
-        max_representatives=max_representatives,
-        prefer_fewer=prefer_fewer,
-        min_zone_frames=min_zone_frames,
     )
     wanted = _parse_rooms(rooms)
     src = read_dataset(dataset)

@@ -6,7 +6,7 @@ the entry point (``build``), its options and result; modules load on first use.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from labeltools._lazy import LazyExports
 
@@ -61,12 +61,4 @@ __all__ = [
 ]
 
 
-_EXPORTS = LazyExports(__name__, _WHERE, names=__all__)
-
-
-def __getattr__(name: str) -> Any:
-    return _EXPORTS.get(name)
-
-
-def __dir__() -> list[str]:
-    return _EXPORTS.dir()
+__getattr__, __dir__ = LazyExports(__name__, _WHERE, names=__all__).hooks()

@@ -7,7 +7,7 @@ tested against each other); ``interpolation`` holds the interpolators.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from labeltools._lazy import LazyExports
 
@@ -53,12 +53,4 @@ __all__ = [
 ]
 
 
-_EXPORTS = LazyExports(__name__, _HOMES, names=__all__)
-
-
-def __getattr__(name: str) -> Any:
-    return _EXPORTS.get(name)
-
-
-def __dir__() -> list[str]:
-    return _EXPORTS.dir()
+__getattr__, __dir__ = LazyExports(__name__, _HOMES, names=__all__).hooks()

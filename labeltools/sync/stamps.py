@@ -46,13 +46,16 @@ def check_duration(value: object, what: str) -> int:
     return d
 
 
-def stamp_array(values: npt.ArrayLike, what: str) -> IntArray:
-    """``values`` as a 1-D int64 array of stamps (integer dtypes only; no float seconds)."""
+def stamp_array(values: npt.ArrayLike, what: str, *, any_shape: bool = False) -> IntArray:
+    """``values`` as an int64 array of stamps (integer dtypes only; no float seconds).
+
+    1-D unless ``any_shape`` (a TF lookup takes a scalar stamp or an array of any shape).
+    """
     arr = np.asarray(values)
-    if arr.ndim != 1:
+    if arr.ndim != 1 and not any_shape:
         raise ParameterError(f"{what} must be 1-D; got shape {arr.shape}")
     if arr.size == 0:
-        return np.zeros(0, dtype=np.int64)
+        return np.zeros(arr.shape, dtype=np.int64)
     if not np.issubdtype(arr.dtype, np.integer):
         raise TypeError(
             f"{what} must be integer nanoseconds; got dtype {arr.dtype} "

@@ -13,6 +13,7 @@ import numpy.typing as npt
 
 from labeltools._typing import BoolArray, FloatArray, IntArray
 from labeltools.errors import InputError, ParameterError
+from labeltools.sync.stamps import stamp_array
 from labeltools.tf.kernels import canonical, planar_columns
 
 __all__ = [
@@ -38,7 +39,6 @@ DEFAULT_MAX_GAP_NS = 200_000_000
 QUAT_TOLERANCE = 1e-2
 """Quaternions with ``|norm**2 - 1|`` up to this are normalised, beyond it refused (as tf2)."""
 
-_INT64_MAX = int(np.iinfo(np.int64).max)
 _LIST_LIMIT = 20
 
 
@@ -109,17 +109,7 @@ def _listing(names: Sequence[str]) -> str:
 
 
 def _stamp_values(values: npt.ArrayLike, what: str) -> IntArray:
-    arr = np.asarray(values)
-    if arr.size == 0:
-        return np.zeros(arr.shape, dtype=np.int64)
-    if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
-        raise ParameterError(
-            f"{what} must be integer nanoseconds; got dtype {arr.dtype} "
-            "(convert seconds with np.round(t * 1e9).astype(np.int64))"
-        )
-    if arr.dtype == np.uint64 and int(arr.max()) > _INT64_MAX:
-        raise ParameterError(f"{what} has stamps beyond the int64 range")
-    return arr.astype(np.int64, copy=False)
+    return stamp_array(values, what, any_shape=True)
 
 
 def _gap_value(value: object, what: str) -> int | None:

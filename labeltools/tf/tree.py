@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from labeltools._text import counted
 from labeltools._typing import BoolArray, FloatArray, IntArray
 from labeltools.errors import InputError, ParameterError
 from labeltools.tf.kernels import canonical, conj, qmul, rotate, slerp_exact
@@ -557,16 +558,14 @@ def _edge_text(e: TfEdge) -> str:
             f"{e.count} transforms over {_dur(e.end_ns - e.start_ns)}, {e.rate_hz:.1f} Hz, "
             f"largest interval {_dur(e.max_interval_ns or 0)}"
         )
-    extra = [
-        f"{n} {what}"
-        for n, what in (
+    extra = counted(
+        (
             (e.duplicates, "duplicates dropped"),
             (e.reordered, "out of order"),
             (e.dropped, "non-finite dropped"),
         )
-        if n
-    ]
-    return text + (f" ({', '.join(extra)})" if extra else "")
+    )
+    return text + (f" ({extra})" if extra else "")
 
 
 def _edge_from_rows(

@@ -8,7 +8,7 @@ this package is cheap.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from labeltools._lazy import LazyExports
 
@@ -39,12 +39,4 @@ __all__ = [
 ]
 
 
-_EXPORTS = LazyExports(__name__, _HOMES, names=__all__)
-
-
-def __getattr__(name: str) -> Any:
-    return _EXPORTS.get(name)
-
-
-def __dir__() -> list[str]:
-    return _EXPORTS.dir()
+__getattr__, __dir__ = LazyExports(__name__, _HOMES, names=__all__).hooks()
