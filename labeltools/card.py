@@ -23,6 +23,8 @@ from labeltools.schema import SCHEMA_VERSION
 if TYPE_CHECKING:
     import pandas as pd
 
+    from labeltools.camera import OnboardCamera
+
 __all__ = ["CONVENTIONS", "Card", "Step", "check_sidecar", "fingerprint", "read_card"]
 
 #: The frames table of a dataset (fingerprints of a dataset folder hash this file).
@@ -78,7 +80,10 @@ class Card:
     columns: Mapping[str, str] = field(default_factory=dict)
     """Docs of extra (non-schema) columns: name -> meaning."""
     extra: Mapping[str, Any] = field(default_factory=dict)
-    """Free-form, JSON-serialisable facts (arena, camera, ...)."""
+    """Free-form, JSON-serialisable facts (arena, overhead camera, ...)."""
+    camera: OnboardCamera | None = None
+    """The onboard camera (intrinsics, mount on the robot), when known; see
+    :mod:`labeltools.camera`."""
 
     def with_step(self, step: Step, **changes: Any) -> Card:
         """A copy with ``step`` appended to the provenance (and other fields changed)."""
@@ -94,6 +99,7 @@ class Card:
             "columns": dict(self.columns),
             "provenance": [s.to_json() for s in self.provenance],
             **({"extra": dict(self.extra)} if self.extra else {}),
+            **({"onboard_camera": self.camera.to_json()} if self.camera is not None else {}),
         }
         if frames is not None:
             d["counts"] = _counts(frames)
@@ -104,7 +110,11 @@ class Card:
         units = d.get("units", "m")
         if units not in ("m", "mm"):
             raise SchemaError(f"card units {units!r} is not 'm' or 'mm'")
+        from labeltools.camera import OnboardCamera
+
+        cam = d.get("onboard_camera")
         return cls(
+            camera=OnboardCamera.from_json(cam) if isinstance(cam, Mapping) and cam else None,
             name=str(d.get("name", "")),
             units=units,
             provenance=tuple(Step.from_json(s) for s in d.get("provenance", [])),

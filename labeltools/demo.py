@@ -224,6 +224,7 @@ def _sync(
             root / "poses.parquet",
             root / "raw",
             offset_ms=info.onboard_offset_ns / 1e6,
+            onboard_camera=info.onboard_camera_file,
         )
     sync_error = _onboard_error(raw, info.onboard_truth)
     echo("== sync\n" + _text(sync_report))

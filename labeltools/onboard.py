@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import math
 from collections import Counter
@@ -42,6 +43,7 @@ import numpy as np
 
 from labeltools._text import brief, read_text
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, Units
+from labeltools.camera import OnboardCamera, resolve_camera
 from labeltools.errors import InputError, ParameterError
 from labeltools.tracking.frames import (
     IMAGE_SUFFIXES,
@@ -328,6 +330,7 @@ def sync_frames(
     sequence: str | None = SyncOptions.sequence,
     units: Units | None = SyncOptions.units,
     skip_bad_images: bool = SyncOptions.skip_bad_images,
+    onboard_camera: OnboardCamera | PathLike | None = None,
     overwrite: bool = False,
     progress: ProgressFn | None = None,
 ) -> tuple[Path, SyncReport]:
@@ -341,6 +344,8 @@ def sync_frames(
         out: the dataset directory to write (must not exist unless ``overwrite``).
         offset_ms, max_gap_ms, sequence, units, skip_bad_images: see :class:`SyncOptions`.
         times: per-frame stamps CSV when ``frames_src`` is a video.
+        onboard_camera: the onboard camera (intrinsics and mount on the robot) for the
+            card, or the path of a camera file (:func:`~labeltools.camera.read_onboard_camera`).
         overwrite: replace an existing dataset at ``out``.
         progress: called with the number of frames written since its last call.
 
@@ -360,6 +365,7 @@ def sync_frames(
         skip_bad_images=skip_bad_images,
     )
     src = _read_inputs(frames_src, poses, times, opts)
+    camera = resolve_camera(onboard_camera, src.fingerprints, src.sources)
     pose = _source_poses(src.poses, src.poses_name)
     bad, bad_note = _bad_images(src.frames, skip=opts.skip_bad_images)
     labels = _label(src.frames, pose, bad, opts)
@@ -391,6 +397,7 @@ def sync_frames(
     seq = opts.sequence or _default_sequence(src.frames)
     quality = _quality_columns(pose.table, pose.usable, labels.q)
     card = _card(src, seq, opts, report, {c: QUALITY_COLUMNS[c] for c in quality})
+    card = dataclasses.replace(card, camera=camera)
     _write_dataset(out, src, labels, seq, quality, card, overwrite=overwrite, progress=progress)
     return Path(out), report
 

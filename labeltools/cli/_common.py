@@ -80,6 +80,15 @@ def output_option(
     )
 
 
+onboard_camera_option = click.option(
+    "--onboard-camera",
+    type=click.Path(exists=True, dir_okay=False),
+    help="OpenCV camera file of the onboard camera (camera_matrix, distortion_coefficients, "
+    "image_width, image_height; optional mount_translation_m, mount_rotation): goes into the "
+    "card, for the exports (docs/formats.md).",
+)
+
+
 def overwrite_option(f: F) -> F:
     return click.option(
         "--overwrite", is_flag=True, help="Replace the output if it exists (atomically)."

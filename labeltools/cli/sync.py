@@ -8,6 +8,7 @@ import click
 
 from labeltools.cli._common import (
     milliseconds,
+    onboard_camera_option,
     output_option,
     overwrite_option,
     progress,
@@ -54,6 +55,7 @@ _DEFAULT = SyncOptions()
     help="Leave out images that are empty, truncated or corrupt (counted in the summary) "
     "instead of refusing them.",
 )
+@onboard_camera_option
 @output_option("Output dataset directory (must not exist unless --overwrite).")
 @overwrite_option
 def sync_cmd(
@@ -61,6 +63,7 @@ def sync_cmd(
     frames: str,
     poses: str,
     times: str | None,
+    onboard_camera: str | None,
     output: str,
     overwrite: bool,
     **params: Any,
@@ -84,7 +87,7 @@ def sync_cmd(
 
     # The output may not be, contain or lie inside an input, --overwrite or not (the
     # library checks the listed images too, when it writes).
-    inputs = [p for p in (frames, poses, times) if p is not None]
+    inputs = [p for p in (frames, poses, times, onboard_camera) if p is not None]
     check_output(output, overwrite=overwrite, inputs=inputs)
     onboard = read_onboard(frames, times=times)
     with progress(len(onboard), "syncing") as update:
@@ -93,6 +96,7 @@ def sync_cmd(
             poses,
             output,
             times=times,
+            onboard_camera=onboard_camera,
             overwrite=overwrite,
             progress=update,
             **params,

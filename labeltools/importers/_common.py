@@ -32,6 +32,8 @@ from labeltools.importers._report import MAX_EXAMPLES, BadLine, ImportReport, Re
 if TYPE_CHECKING:
     import pandas as pd
 
+    from labeltools.camera import OnboardCamera
+
 __all__ = [
     "MAX_SEC",
     "NUMBER",
@@ -393,6 +395,8 @@ class ImportStep:
     extra: Mapping[str, Any]
     tables: Mapping[str, pd.DataFrame] = field(default_factory=dict)
     """Further poses tables written beside ``frames.parquet`` (file name -> table)."""
+    camera: OnboardCamera | None = None
+    """The camera the images are from (the card's ``onboard_camera``), when the source says."""
 
 
 def write_import(
@@ -427,6 +431,7 @@ def write_import(
         ),
         columns=step.columns,
         extra=step.extra,
+        camera=step.camera,
     )
     with open_writer(out, overwrite=overwrite, inputs=step.trees) as w:
         for file_name, table in step.tables.items():

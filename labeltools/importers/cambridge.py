@@ -66,6 +66,8 @@ from labeltools.importers._report import BadLine, ImportReport, ReportHook, quot
 if TYPE_CHECKING:
     import pandas as pd
 
+    from labeltools.camera import OnboardCamera
+
 __all__ = [
     "DEFAULT_MAX_ABS_POSITION",
     "POSE_SOURCE",
@@ -484,6 +486,13 @@ def parse_cambridge(
     return _parse(Path(scenedir), opts)
 
 
+def _camera() -> OnboardCamera:
+    from labeltools.camera import Mount, OnboardCamera
+
+    # The listings give no intrinsics (the NVM reconstructions do, per image, not imported).
+    return OnboardCamera(mount=Mount.identity(), source={"mount": "poses are camera poses"})
+
+
 def import_cambridge(
     scenedir: PathLike,
     out: PathLike,
@@ -524,5 +533,6 @@ def import_cambridge(
             "yaw": "heading of the optical axis about the scene's z; meaningful only where the "
             "scene's z is up",
         },
+        camera=_camera(),
     )
     return write_import(frames, report, out, step, overwrite=overwrite, on_report=on_report)

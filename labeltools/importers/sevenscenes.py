@@ -51,6 +51,8 @@ from labeltools.importers._report import BadLine, ImportReport, ReportHook
 if TYPE_CHECKING:
     import pandas as pd
 
+    from labeltools.camera import OnboardCamera
+
 __all__ = ["POSE_SOURCE", "SPLIT_FILES", "SevenScenesOptions", "import_7scenes", "parse_7scenes"]
 
 POSE_SOURCE = "7scenes-pose"
@@ -463,6 +465,23 @@ def parse_7scenes(
     return _parse(Path(scenedir), opts)
 
 
+#: The intrinsics the 7-Scenes page gives for its Kinect frames (640x480, principal point
+#: (320, 240), focal length 585 px). Work on the RGB stream alone often uses 525 px instead:
+#: give a camera file to ``sync``/``export --onboard-camera`` to override.
+PUBLISHED_INTRINSICS = (640, 480, 585.0, 585.0, 320.0, 240.0)
+
+
+def published_camera() -> OnboardCamera:
+    """The 7-Scenes camera: the published intrinsics; the poses are the camera's own."""
+    from labeltools.camera import Intrinsics, Mount, OnboardCamera
+
+    return OnboardCamera(
+        Intrinsics(*PUBLISHED_INTRINSICS),
+        Mount.identity(),
+        {"intrinsics": "7-Scenes published calibration", "mount": "poses are camera poses"},
+    )
+
+
 def import_7scenes(
     scenedir: PathLike,
     out: PathLike,
@@ -497,5 +516,6 @@ def import_7scenes(
             "world_up": "not z: the KinectFusion world frame has y roughly down; yaw is the "
             "optical axis heading about world z and not a ground-plane heading",
         },
+        camera=published_camera(),
     )
     return write_import(frames, report, out, step, overwrite=overwrite, on_report=on_report)

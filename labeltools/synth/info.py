@@ -13,6 +13,7 @@ from labeltools.synth.spec import SessionSpec
 __all__ = [
     "ARENA_FILE",
     "CAMERA_FILE",
+    "ONBOARD_CAMERA_FILE",
     "ONBOARD_DIR",
     "ONBOARD_TRUTH",
     "SESSION_JSON",
@@ -31,6 +32,7 @@ CAMERA_FILE = "camera.yaml"
 TRUTH = "truth.parquet"
 ONBOARD_DIR = "onboard"
 ONBOARD_TRUTH = "onboard_truth.parquet"
+ONBOARD_CAMERA_FILE = "onboard_camera.yaml"
 SESSION_JSON = "session.json"
 
 
@@ -84,6 +86,11 @@ class SessionInfo:
     """The spec the session was rendered from."""
     warnings: tuple[str, ...] = ()
     """Nothing a rendering does deserves a warning today; here for the report protocol."""
+
+    @property
+    def onboard_camera_file(self) -> Path:
+        """The onboard camera (intrinsics and mount) for ``sync --onboard-camera``."""
+        return self.root / ONBOARD_CAMERA_FILE
 
     def summary(self) -> str:
         """One paragraph: what was rendered, with which camera, where the truth is."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,11 +12,39 @@ from labeltools._typing import FloatArray, IntArray, UInt8Array
 from labeltools.arena import ArenaSpec
 from labeltools.synth.scene import ARENA_HEIGHT, ARENA_WIDTH, arena_size
 
-__all__ = ["ONBOARD_HEIGHT", "ONBOARD_WIDTH", "onboard_view", "write_onboard"]
+if TYPE_CHECKING:
+    from labeltools.camera import OnboardCamera
+
+__all__ = [
+    "ONBOARD_CAMERA_Z",
+    "ONBOARD_HEIGHT",
+    "ONBOARD_HFOV_DEG",
+    "ONBOARD_WIDTH",
+    "onboard_view",
+    "simulated_camera",
+    "write_onboard",
+]
 
 #: Size of the onboard images, px.
 ONBOARD_WIDTH = 160
 ONBOARD_HEIGHT = 120
+#: Horizontal field of view of the onboard camera, degrees.
+ONBOARD_HFOV_DEG = 70.0
+#: Height of the onboard camera's optical centre above the robot's origin, mm.
+ONBOARD_CAMERA_Z = 110.0
+
+
+def simulated_camera(
+    width: int = ONBOARD_WIDTH, height: int = ONBOARD_HEIGHT, hfov_deg: float = ONBOARD_HFOV_DEG
+) -> OnboardCamera:
+    """The camera :func:`onboard_view` renders with: a pinhole (no distortion) looking along
+    the robot's +x, ``ONBOARD_CAMERA_Z`` above its origin."""
+    from labeltools.camera import Intrinsics, Mount, OnboardCamera
+
+    f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    intrinsics = Intrinsics(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0)
+    mount = Mount.from_ros_body((0.0, 0.0, ONBOARD_CAMERA_Z / 1000.0))
+    return OnboardCamera(intrinsics, mount, {"intrinsics": "simulator", "mount": "simulator"})
 
 
 def onboard_view(
@@ -27,7 +56,7 @@ def onboard_view(
     arena_height: float = ARENA_HEIGHT,
     width: int = ONBOARD_WIDTH,
     height: int = ONBOARD_HEIGHT,
-    hfov_deg: float = 70.0,
+    hfov_deg: float = ONBOARD_HFOV_DEG,
     rng: np.random.Generator | None = None,
 ) -> UInt8Array:
     """A cheap "forward view" (BGR) from the robot: ray-cast walls, each striped its own way.
@@ -53,7 +82,7 @@ def onboard_view(
     perp = t * np.cos(rel)
     shade = stripe * ramp * np.clip(1.2 - perp / 2500.0, 0.5, 1.0)
     wall_rgb = colours[wall] * shade[:, None].astype(np.float32)  # (width, 3)
-    cam_z, wall_z = 110.0, 300.0
+    cam_z, wall_z = ONBOARD_CAMERA_Z, 300.0
     top = cy - f * (wall_z - cam_z) / perp
     bottom = cy + f * cam_z / perp
     rows = np.arange(height, dtype=np.float64)[:, None]

@@ -9,6 +9,7 @@ It writes a directory that looks like a real recording::
     truth.parquet           exact robot pose per overhead frame (poses table, mm)
     onboard/<stamp>.png     small onboard "forward view" images named by the onboard clock
     onboard_truth.parquet   exact pose at each onboard image, in overhead time
+    onboard_camera.yaml     the onboard camera: intrinsics and mount (``sync --onboard-camera``)
     session.json            every parameter (seed, camera pose, K, distortion, occlusion, ...)
 
 Ground truth is analytic: the trajectory (:mod:`labeltools.synth.trajectory`) is evaluated
@@ -35,10 +36,12 @@ import numpy as np
 from labeltools._io import atomic_dir, check_output
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.arena import ArenaSpec, marker_corners, save_arena, save_camera
+from labeltools.camera import save_onboard_camera
 from labeltools.errors import DependencyError
 from labeltools.synth.info import (
     ARENA_FILE,
     CAMERA_FILE,
+    ONBOARD_CAMERA_FILE,
     ONBOARD_DIR,
     ONBOARD_TRUTH,
     SESSION_JSON,
@@ -48,7 +51,7 @@ from labeltools.synth.info import (
     Occlusion,
     SessionInfo,
 )
-from labeltools.synth.onboard import write_onboard
+from labeltools.synth.onboard import simulated_camera, write_onboard
 from labeltools.synth.renderer import OverheadRenderer
 from labeltools.synth.scene import ARENA_HEIGHT, ARENA_WIDTH, SynthCamera, keep_out, marker_pose
 from labeltools.synth.session_doc import session_doc
@@ -267,6 +270,7 @@ def _write_session(
     _write_video(tmp, spec, tl, renderer, r_frames, progress)
     write_table(_truth_table(spec, tl), tmp / TRUTH, kind="poses", metadata=_META)
     names = write_onboard(tmp / ONBOARD_DIR, tl.onb_stamp, tl.onb_poses, arena=arena, rng=r_onboard)
+    save_onboard_camera(simulated_camera(), tmp / ONBOARD_CAMERA_FILE)
     write_table(_onboard_table(tl, names), tmp / ONBOARD_TRUTH, kind="poses", metadata=_META)
     doc = session_doc(
         spec,
