@@ -53,6 +53,7 @@ if TYPE_CHECKING:
     from labeltools.dataset import Dataset
 
 __all__ = [
+    "BLOCK_RULE",
     "DEFAULT_BLOCK_S",
     "DEFAULT_TEST",
     "DEFAULT_VAL",
@@ -63,6 +64,7 @@ __all__ = [
     "assign_folds",
     "assign_splits",
     "cut_groups",
+    "default_block_s",
     "split_dataset",
     "stable_hash",
     "stable_uniform",
@@ -76,6 +78,13 @@ ObjArray: TypeAlias = npt.NDArray[np.object_]
 #: Order of the parts along the hash line.
 SPLIT_ORDER: tuple[str, str, str] = ("test", "val", "train")
 DEFAULT_BLOCK_S = 30.0
+#: How many blocks the default block length aims for in the longest sequence.
+BLOCKS_PER_SEQUENCE = 20
+#: The default block length, in words (summaries and help).
+BLOCK_RULE = (
+    f"the longest sequence / {BLOCKS_PER_SEQUENCE}, rounded down to 1-2-5 s, "
+    f"at most {DEFAULT_BLOCK_S:g} s"
+)
 #: Default fractions of the whole dataset: 20 % test, the rest 4:1 train:val.
 DEFAULT_TEST = 0.2
 DEFAULT_VAL = 0.16
@@ -159,6 +168,8 @@ class SplitReport:
     """Median time from an evaluation frame (test; for folds: any) to the nearest frame of
     its sequence in a training part (train; for folds: another fold); None without times."""
     warnings: tuple[str, ...] = ()
+    block_s_is_default: bool = False
+    """``block_s`` was not given: :func:`default_block_s` chose it."""
 
     @property
     def frames_out(self) -> int:
@@ -175,6 +186,8 @@ class SplitReport:
             "counts": dict(self.counts),
             "groups": dict(self.groups),
             "leakage_median_s": self.leakage_median_s,
+            "block_s": self.block_s,
+            "block_s_is_default": self.block_s_is_default,
             "warnings": list(self.warnings),
         }
 
@@ -191,8 +204,9 @@ class SplitReport:
                 f"{label} {n:,} ({share:.1%}, target {target:.1%}, "
                 f"{_plural(self.groups.get(name, 0), 'group')})"
             )
+        default = f" (default: {BLOCK_RULE})" if self.block_s_is_default else ""
         how = {"random": "single frames", "sequence": "whole sequences"}.get(
-            self.by, f"{self.block_s or 0:g} s blocks"
+            self.by, f"{self.block_s or 0:g} s blocks{default}"
         )
         strat = f", stratified by {self.stratify}" if self.stratify else ""
         what = "folds" if self.column == "fold" else "split"
@@ -396,7 +410,8 @@ class _Grouping:
     """How frames are grouped and hashed, shared by splits and folds; validated once."""
 
     by: SplitBy
-    block_s: float
+    block_s: float | None
+    """None: :func:`default_block_s` of the frames (resolved in ``_run``)."""
     gap_s: float
     stratify: str | None
     seed: int
@@ -405,7 +420,7 @@ class _Grouping:
         by, block_s, gap_s, seed = self.by, self.block_s, self.gap_s, self.seed
         if by not in ("random", "sequence", "block"):
             raise InputError(f"by must be 'random', 'sequence' or 'block', got {by!r}")
-        if not (math.isfinite(block_s) and 0 < block_s <= MAX_SECONDS):
+        if block_s is not None and not (math.isfinite(block_s) and 0 < block_s <= MAX_SECONDS):
             raise InputError(
                 f"block_s must be a positive number of seconds up to {MAX_SECONDS:g}, "
                 f"got {block_s!r}"
@@ -423,7 +438,7 @@ class _Grouping:
     @property
     def shorter_blocks(self) -> str:
         """A block length to suggest: half of this one, as a parameter."""
-        return f"block_s={self.block_s / 2:g}"
+        return f"block_s={(self.block_s or DEFAULT_BLOCK_S) / 2:g}"
 
 
 def _check_enough_groups(
@@ -472,6 +487,28 @@ def _check_no_empty_part(
         f"({n_groups} groups{', stratified by ' + g.stratify if g.stratify else ''}"
         f"{', after the gap' if g.gap_s > 0 else ''}); use " + ", or ".join(hints)
     )
+
+
+def default_block_s(frames: pd.DataFrame, rows: IntArray | None = None) -> float:
+    """The block length used when none is given: see :data:`BLOCK_RULE`.
+
+    Long recordings get :data:`DEFAULT_BLOCK_S`; a 20 s session gets 1 s blocks, enough for
+    three parts. Without timestamps :data:`DEFAULT_BLOCK_S` (the split then says what is
+    missing).
+    """
+    if "timestamp_ns" not in frames.columns or "sequence" not in frames.columns:
+        return DEFAULT_BLOCK_S
+    sub = frames.iloc[rows] if rows is not None else frames
+    t = sub["timestamp_ns"]
+    if t.isna().all():
+        return DEFAULT_BLOCK_S
+    span_ns = t.groupby(sub["sequence"].astype(str), observed=True).agg(lambda v: v.max() - v.min())
+    span = float(span_ns.max()) / _NS / BLOCKS_PER_SEQUENCE
+    if not math.isfinite(span) or span <= 0:
+        return DEFAULT_BLOCK_S
+    e = 10.0 ** math.floor(math.log10(span))
+    nice = max(m * e for m in (1.0, 2.0, 5.0) if m * e <= span * (1 + 1e-12))
+    return float(min(DEFAULT_BLOCK_S, nice))
 
 
 def _row_times(frames: pd.DataFrame, rows: IntArray, g: _Grouping) -> IntArray | None:
@@ -535,7 +572,12 @@ def _run(
     n = len(frames)
     _, _, _, finite = pose_arrays(frames)
     rows = np.flatnonzero(finite)
-    groups = _groups(frames, rows, by=g.by, block_s=g.block_s, stratify=g.stratify)
+    block_default = g.by == "block" and g.block_s is None
+    if block_default:
+        g = dataclasses.replace(g, block_s=default_block_s(frames, rows))
+    groups = _groups(
+        frames, rows, by=g.by, block_s=g.block_s or DEFAULT_BLOCK_S, stratify=g.stratify
+    )
     _check_enough_groups(groups, g, column, names, fractions)
     gpart, warnings = _assign(groups, fractions, int(g.seed))
     label = gpart[groups.gid]  # per usable row
@@ -581,7 +623,8 @@ def _run(
         column=column,
         by=g.by,
         seed=int(g.seed),
-        block_s=float(g.block_s) if g.by == "block" else None,
+        block_s=float(g.block_s) if g.by == "block" and g.block_s is not None else None,
+        block_s_is_default=block_default,
         gap_s=float(g.gap_s),
         stratify=g.stratify,
         targets={nm: float(f) for nm, f in zip(names, fractions, strict=True)},
@@ -602,7 +645,7 @@ def assign_splits(
     test: float = DEFAULT_TEST,
     val: float = DEFAULT_VAL,
     by: SplitBy = "block",
-    block_s: float = DEFAULT_BLOCK_S,
+    block_s: float | None = None,
     gap_s: float = 0.0,
     stratify: str | None = None,
     seed: int = 0,
@@ -618,7 +661,7 @@ def assign_splits(
             ``by="block"`` and for the leakage figure).
         test, val: target fractions; ``test + val`` must be below 1.
         by: ``"block"`` (default), ``"sequence"`` or ``"random"`` (leaks; warned).
-        block_s: block length in seconds for ``by="block"``.
+        block_s: block length in seconds for ``by="block"`` (default: :data:`BLOCK_RULE`).
         gap_s: drop frames within this many seconds of another part (``by="block"``).
         stratify: a column (e.g. ``"room"``) whose values are split separately.
         seed: the only randomness: which groups land where.
@@ -652,7 +695,7 @@ def assign_folds(
     *,
     folds: int,
     by: SplitBy = "block",
-    block_s: float = DEFAULT_BLOCK_S,
+    block_s: float | None = None,
     gap_s: float = 0.0,
     stratify: str | None = None,
     seed: int = 0,
@@ -680,7 +723,7 @@ def split_dataset(
     val: float = DEFAULT_VAL,
     folds: int | None = None,
     by: SplitBy = "block",
-    block_s: float = DEFAULT_BLOCK_S,
+    block_s: float | None = None,
     gap_s: float = 0.0,
     stratify: str | None = None,
     seed: int = 0,
@@ -709,6 +752,8 @@ def split_dataset(
             params = {"test": test, "val": val, **common}
         if by != "block":
             params.pop("block_s")
+        else:
+            params["block_s"] = result.report.block_s
         warnings = list(result.report.warnings)
         if folds is None and "split" in src.frames.columns and src.frames["split"].notna().any():
             warnings.append("the input's split column was replaced.")

@@ -232,7 +232,7 @@ def test_gap_drops_frames_near_other_parts_and_reports_them():
 
 def test_stratified_split_assigns_each_room_separately():
     frames = make_frames(np.random.default_rng(6), n=12000, n_sequences=4, rooms=("A", "B"))
-    res = assign_splits(frames, stratify="room", seed=0)
+    res = assign_splits(frames, stratify="room", block_s=30, seed=0)
     out = res.apply(frames)
     for _, room in out.groupby("room"):
         share = room["split"].value_counts(normalize=True)
@@ -244,13 +244,13 @@ def test_stratified_split_assigns_each_room_separately():
 
 def test_folds_partition_and_sizes():
     frames = make_frames(np.random.default_rng(7), n=9000, n_sequences=3)
-    res = assign_folds(frames, folds=10, seed=0)
+    res = assign_folds(frames, folds=10, block_s=30, seed=0)
     folds = res.values.astype(int)
     counts = np.bincount(folds, minlength=10)
     assert counts.min() > 0 and (np.abs(counts - 900) <= 300).all()
     groups = _group_of(frames, "block", 30.0)
     assert (pd.Series(folds).groupby(groups.to_numpy()).nunique() == 1).all()
-    again = assign_folds(frames, folds=10, seed=0)
+    again = assign_folds(frames, folds=10, block_s=30, seed=0)
     assert list(again.values) == list(res.values)
     out = res.apply(frames)
     assert str(out["fold"].dtype) == "Int16"
@@ -304,3 +304,37 @@ def test_block_split_needs_timestamps_and_folds_need_groups():
         assign_folds(frames, folds=1)
     with pytest.raises(InputError, match="3 sequence\\(s\\) cannot fill 5 fold parts"):
         assign_folds(frames, folds=5, by="sequence")
+
+
+def test_default_block_length_follows_the_longest_sequence() -> None:
+    from labeltools.splits import DEFAULT_BLOCK_S, default_block_s
+
+    def frames_over(seconds: float) -> pd.DataFrame:
+        t = np.linspace(0, seconds * 1e9, 201).astype(np.int64)
+        return pd.DataFrame({"sequence": "s", "timestamp_ns": t})
+
+    assert default_block_s(frames_over(20.0)) == 1.0  # 20 s / 20
+    assert default_block_s(frames_over(50.0)) == 2.0  # 2.5 s rounded down to 1-2-5
+    assert default_block_s(frames_over(110.0)) == 5.0
+    assert default_block_s(frames_over(3600.0)) == DEFAULT_BLOCK_S  # capped
+    assert default_block_s(pd.DataFrame({"sequence": ["s"]})) == DEFAULT_BLOCK_S  # no times
+
+
+def test_a_short_session_splits_with_the_default_blocks_and_says_so() -> None:
+    n = 201  # 20 s at 10 Hz: one 30 s block could not make three parts
+    frames = pd.DataFrame(
+        {
+            "frame_id": [f"f{i}" for i in range(n)],
+            "sequence": "run1",
+            "timestamp_ns": (np.arange(n) * 100_000_000).astype(np.int64),
+            "x": np.arange(n, dtype=float),
+            "y": 0.0,
+            "yaw": 0.0,
+        }
+    )
+    res = assign_splits(frames, test=0.2, val=0.16, seed=0)
+    rep = res.report
+    assert rep.block_s == 1.0 and rep.block_s_is_default
+    assert all(rep.counts[p] > 0 for p in ("train", "val", "test"))
+    assert "1 s blocks (default: the longest sequence / 20" in rep.summary()
+    assert assign_splits(frames, block_s=1.0, seed=0).values.tolist() == res.values.tolist()

@@ -120,11 +120,13 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Turn raw robot recordings into clean ground-truth datasets for visual localization.
 
     \b
-    Typical pipeline:
-      labeltools simulate --out session/
-      labeltools aruco-track session/overhead.mp4 --arena session/arena.toml -o poses.parquet
-      labeltools sync session/onboard/ --poses poses.parquet -o raw/
-      labeltools thin raw/ --threshold 20 -o thinned/
+    Typical pipeline (on a simulated session; docs/cli.md has every command):
+      labeltools simulate -o session/ --seconds 20
+      labeltools aruco-track session/overhead.mp4 --arena session/arena.toml \\
+          --camera session/camera.yaml --times session/overhead_times.csv -o poses.parquet
+      labeltools sync session/onboard/ --poses poses.parquet \\
+          --onboard-camera session/onboard_camera.yaml -o raw/
+      labeltools thin raw/ --threshold 5 --cell 100 -o thinned/
       labeltools split thinned/ --by block --test 0.2 --val 0.16 -o final/
       labeltools info final/
 

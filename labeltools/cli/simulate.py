@@ -78,9 +78,24 @@ def _spec_options(f: F) -> F:
     type=click.Path(file_okay=False, dir_okay=True),
     help="Session directory to write (must not exist unless --overwrite).",
 )
+@click.option(
+    "--seconds",
+    type=finite(0, 86_400, min_open=True),
+    help="Length of the session in seconds (sets --frames to seconds x --fps).",
+)
 @_spec_options
 @overwrite_option
-def simulate(*, out: str, no_occlusion: bool, overwrite: bool, **options: Any) -> None:
+@click.pass_context
+def simulate(
+    ctx: click.Context,
+    /,
+    *,
+    out: str,
+    seconds: float | None,
+    no_occlusion: bool,
+    overwrite: bool,
+    **options: Any,
+) -> None:
     """Render a synthetic session: overhead video, timestamps, arena, camera, ground truth.
 
     A robot carrying ArUco marker 7 drives a cleaning pattern on a 1200 x 900 mm table
@@ -94,13 +109,17 @@ def simulate(*, out: str, no_occlusion: bool, overwrite: bool, **options: Any) -
 
     \b
     Example:
-      labeltools simulate --out session/ --seed 3 --frames 900 --distort
-      labeltools simulate --out steep/ --seed 4 --tilt 38 --camera-height 1800
+      labeltools simulate -o session/ --seed 3 --seconds 30 --distort
+      labeltools simulate -o steep/ --seed 4 --tilt 38 --camera-height 1800
       labeltools aruco-track session/overhead.mp4 --arena session/arena.toml \\
           --camera session/camera.yaml --times session/overhead_times.csv -o poses.parquet
     """
     from labeltools.synth import render_session
 
+    if seconds is not None:
+        if ctx.get_parameter_source("n_frames") is not click.core.ParameterSource.DEFAULT:
+            raise click.UsageError("give --seconds or --frames, not both")
+        options["n_frames"] = max(2, round(seconds * options["fps"]))
     spec = SessionSpec(occlude=not no_occlusion, **options)
     try:  # a placement that loses the arena is a usage error: say so before rendering
         spec.camera()

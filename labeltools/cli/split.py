@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from labeltools.cli._common import F, finite, output_option, overwrite_option, report_done
-from labeltools.splits import DEFAULT_BLOCK_S, DEFAULT_TEST, DEFAULT_VAL, split_dataset
+from labeltools.splits import BLOCK_RULE, DEFAULT_TEST, DEFAULT_VAL, split_dataset
 
 
 def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
@@ -36,9 +36,7 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
 @click.option(
     "--block-s",
     type=finite(min=0, max=1e9, min_open=True),
-    default=DEFAULT_BLOCK_S,
-    show_default=True,
-    help="Block length in seconds (--by block).",
+    help=f"Block length in seconds (--by block) [default: {BLOCK_RULE}].",
 )
 @click.option(
     "--gap-s",
