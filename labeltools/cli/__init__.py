@@ -114,9 +114,17 @@ def _fail(ctx: click.Context, message: str) -> None:
 )
 @click.option("-v", "--verbose", count=True, help="More detail (and tracebacks on errors).")
 @click.option("-q", "--quiet", is_flag=True, help="Only errors and the final summary.")
+@click.option(
+    "--progress",
+    "progress_mode",
+    type=click.Choice(["auto", "bar", "plain", "none"]),
+    default=None,
+    help="Progress on stderr: a bar, periodic plain lines (logs, CI), or none [default: "
+    "LABELTOOLS_PROGRESS, else bar on a terminal and plain otherwise].",
+)
 @click.version_option(__version__, prog_name="labeltools")
 @click.pass_context
-def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
+def cli(ctx: click.Context, verbose: int, quiet: bool, progress_mode: str | None) -> None:
     """Turn raw robot recordings into clean ground-truth datasets for visual localization.
 
     \b
@@ -135,6 +143,7 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     ctx.ensure_object(dict)
     verbosity = -1 if quiet else verbose
     ctx.obj["verbosity"] = verbosity
+    ctx.obj["progress"] = progress_mode
     level = logging.WARNING if verbosity <= 0 else logging.INFO if verbosity == 1 else logging.DEBUG
     if verbosity < 0:
         level = logging.ERROR

@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 import click
 
 from labeltools._typing import StepReport
+from labeltools.cli._progress import Mode, Progress, resolve_mode
 
 F = TypeVar("F", bound=Callable[..., Any])
 T = TypeVar("T")
@@ -102,20 +103,34 @@ def verbosity() -> int:
     return int(ctx.find_root().obj.get("verbosity", 0)) if ctx.find_root().obj else 0
 
 
+def progress_mode() -> Mode:
+    """``bar``, ``plain`` or ``none``: ``--progress`` (or ``LABELTOOLS_PROGRESS``), -q, and
+    whether stderr is a terminal (see :mod:`labeltools.cli._progress`)."""
+    ctx = click.get_current_context(silent=True)
+    obj = ctx.find_root().obj if ctx is not None else None
+    chosen = obj.get("progress") if obj else None
+    return resolve_mode(chosen, quiet=verbosity() < 0, stream=sys.stderr)
+
+
 def show_progress() -> bool:
-    """Progress bars only on an interactive stderr and without -q."""
-    return verbosity() >= 0 and sys.stderr.isatty()
+    """Whether progress is shown at all (worth counting the work up front)."""
+    return progress_mode() != "none"
 
 
 @contextmanager
 def progress(length: int | None, label: str) -> Iterator[Callable[[int], None]]:
-    """Yield ``update(n)`` that advances a stderr progress bar (a no-op when hidden)."""
-    if not show_progress():
-        yield lambda n: None
-        return
-    bar: Any
-    with click.progressbar(length=length, label=label, file=sys.stderr) as bar:
+    """Yield ``update(n)`` that advances the progress shown on stderr (a no-op when off).
+
+    A bar on a terminal; periodic plain lines when stderr is not one (logs, CI); the last
+    line says how long it took. Rate and ETA appear only once they mean something.
+    """
+    bar = Progress(length, label, progress_mode())
+    try:
         yield bar.update
+    except BaseException:
+        bar.abort()
+        raise
+    bar.close()
 
 
 def summary(text: str) -> None:
