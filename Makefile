@@ -26,7 +26,7 @@ $(DEV): $(STAMP) pyproject.toml
 	touch $(DEV)
 
 demo: $(STAMP)
-	$(BIN)/labeltools demo --overwrite demo-out
+	$(BIN)/labeltools demo -o demo-out --overwrite
 
 test: $(DEV)
 	$(BIN)/python -m pytest -q

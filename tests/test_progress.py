@@ -99,3 +99,24 @@ def test_a_long_step_with_stderr_piped_prints_plain_lines(tmp_path: Path) -> Non
         capture_output=True, text=True, env=env, check=False, timeout=120,
     )  # fmt: skip
     assert quiet.returncode == 0 and "rendering" not in quiet.stderr
+
+
+def test_verbosity_flags_work_after_the_command_too(tmp_path: Path) -> None:
+    from tests.factories.datasets import make_dataset
+
+    src = make_dataset(tmp_path / "raw", n=20)
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        code = "from labeltools.cli import main; main()"
+        return subprocess.run(
+            [sys.executable, "-c", code, *args], capture_output=True, text=True, check=False
+        )
+
+    after = run("thin", str(src), "--threshold", "2", "-o", str(tmp_path / "a"), "-v")
+    before = run("-v", "thin", str(src), "--threshold", "2", "-o", str(tmp_path / "b"))
+    for r in (after, before):
+        assert r.returncode == 0 and "INFO: thin:" in r.stderr, r.stderr
+    plain = run("thin", str(src), "--threshold", "2", "-o", str(tmp_path / "c"))
+    assert "INFO" not in plain.stderr
+    bad = run("thin", "missing", "--threshold", "2", "-o", str(tmp_path / "d"), "-q")
+    assert bad.returncode == 2 and bad.stderr.count("error:") == 1

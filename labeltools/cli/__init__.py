@@ -43,6 +43,41 @@ COMMANDS: dict[str, str] = {
 _RESOLVED = "labeltools.resolved_commands"
 
 
+def _log_level(verbosity: int) -> int:
+    if verbosity < 0:
+        return logging.ERROR
+    return logging.WARNING if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
+
+
+def _late_verbosity(ctx: click.Context, param: click.Parameter, value: Any) -> None:
+    """``-v``/``-q`` given after the command: the same as before it."""
+    if not value:
+        return
+    root = ctx.find_root()
+    root.ensure_object(dict)
+    level = int(root.obj.get("verbosity", 0))
+    level = -1 if param.name == "late_quiet" else max(level, 0) + int(value)
+    root.obj["verbosity"] = level
+    logging.getLogger().setLevel(_log_level(level))
+
+
+def _accept_verbosity(cmd: click.Command) -> None:
+    """Give ``cmd`` (and a group's commands) hidden ``-v``/``-q`` that act like the global ones."""
+    if isinstance(cmd, click.Group):
+        for sub in cmd.commands.values():
+            _accept_verbosity(sub)
+    if any(p.name in ("late_verbose", "verbose") for p in cmd.params):
+        return
+    cmd.params.append(
+        click.Option(["-v", "--verbose", "late_verbose"], count=True, hidden=True,
+                     expose_value=False, callback=_late_verbosity)
+    )  # fmt: skip
+    cmd.params.append(
+        click.Option(["-q", "--quiet", "late_quiet"], is_flag=True, hidden=True,
+                     expose_value=False, callback=_late_verbosity)
+    )  # fmt: skip
+
+
 class LazyGroup(click.Group):
     """A click group that imports a command's module only when the command is needed."""
 
@@ -61,6 +96,7 @@ class LazyGroup(click.Group):
         module, attr = target.split(":")
         cmd = getattr(importlib.import_module(f"labeltools.cli.{module}"), attr)
         assert isinstance(cmd, click.Command)
+        _accept_verbosity(cmd)
         ctx.meta.setdefault(_RESOLVED, []).append(cmd)  # for error messages: see _fail
         return cmd
 
@@ -144,10 +180,9 @@ def cli(ctx: click.Context, verbose: int, quiet: bool, progress_mode: str | None
     verbosity = -1 if quiet else verbose
     ctx.obj["verbosity"] = verbosity
     ctx.obj["progress"] = progress_mode
-    level = logging.WARNING if verbosity <= 0 else logging.INFO if verbosity == 1 else logging.DEBUG
-    if verbosity < 0:
-        level = logging.ERROR
-    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr)
+    logging.basicConfig(
+        level=_log_level(verbosity), format="%(levelname)s: %(message)s", stream=sys.stderr
+    )
     from labeltools.cli._common import quiet_ffmpeg, warnings_as_notes
 
     quiet_ffmpeg()

@@ -14,7 +14,13 @@ _DEFAULTS = {k: p.default for k, p in inspect.signature(run_demo).parameters.ite
 
 
 @click.command("demo")
-@click.argument("directory", default="labeltools-demo", type=click.Path(file_okay=False))
+@click.argument("directory", default=None, required=False, type=click.Path(file_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(file_okay=False),
+    help="Directory to write (the same as DIRECTORY) [default: labeltools-demo].",
+)
 @click.option(
     "--seed", default=_DEFAULTS["seed"], show_default=True, help="Seed of the synthetic session."
 )
@@ -27,7 +33,9 @@ _DEFAULTS = {k: p.default for k, p in inspect.signature(run_demo).parameters.ite
     help="Overhead frames to render (30 fps).",
 )
 @overwrite_option
-def demo(directory: str, seed: int, n_frames: int, overwrite: bool) -> None:
+def demo(
+    directory: str | None, output: str | None, seed: int, n_frames: int, overwrite: bool
+) -> None:
     """Render a synthetic overhead session into DIRECTORY and run every pipeline step.
 
     simulate -> aruco-track (with the camera file, self-calibrated, and the naive floor
@@ -36,8 +44,11 @@ def demo(directory: str, seed: int, n_frames: int, overwrite: bool) -> None:
 
     \b
     Example:
-      labeltools demo demo-out --overwrite
+      labeltools demo -o demo-out --overwrite
       labeltools info demo-out/final
     """
-    result = run_demo(directory, seed=seed, n_frames=n_frames, overwrite=overwrite, echo=summary)
+    if directory is not None and output is not None and directory != output:
+        raise click.UsageError(f"give the directory once: {directory} or -o {output}")
+    target = output or directory or "labeltools-demo"
+    result = run_demo(target, seed=seed, n_frames=n_frames, overwrite=overwrite, echo=summary)
     summary(f"Open {result.report / 'index.html'} to look at it." if result.report else "")

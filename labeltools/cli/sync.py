@@ -46,7 +46,8 @@ _DEFAULT = SyncOptions()
     type=milliseconds(min=0, min_open=True),
     default=_DEFAULT.max_gap_ms,
     show_default=True,
-    help="Interpolate only between tracked poses less than this far apart in time.",
+    help="Interpolate only between tracked poses less than this far apart in time (tighter "
+    "than aruco-track's default: an onboard label should not span a lost stretch).",
 )
 @click.option("--sequence", help="Sequence name in the dataset [default: from the FRAMES path].")
 @click.option(

@@ -22,7 +22,8 @@ from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
 @click.option(
     "--cell",
     type=finite(min=0, min_open=True),
-    help="Cell side in dataset units [default: longest extent / 40, snapped to 1-2-5].",
+    help="Side of the density cells frames are capped in, in dataset units [default: longest "
+    "extent / 40, snapped to 1-2-5] (split-rooms --cell is its clustering grid, not this).",
 )
 @click.option(
     "--yaw-bins",
@@ -35,7 +36,12 @@ from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
 @click.option(
     "--by-sequence", is_flag=True, help="Count density per sequence (cap each recording alone)."
 )
-@click.option("--seed", type=int, help="Breaks ties between frames with equal timestamps.")
+@click.option(
+    "--seed",
+    type=int,
+    help="Breaks ties between frames with equal timestamps [default: none, ties keep the "
+    "input order].",
+)
 @output_option("Output dataset directory (must not exist unless --overwrite).")
 @overwrite_option
 def thin(

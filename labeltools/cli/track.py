@@ -47,7 +47,8 @@ _DEFAULT = TrackConfig()
     type=milliseconds(min=0),
     default=_DEFAULT.max_gap_ms,
     show_default=True,
-    help="Interpolate gaps between tracked frames up to this long (marked 'interpolated').",
+    help="Interpolate gaps between tracked frames up to this long (marked 'interpolated'); "
+    "longer than sync's default because a few lost overhead frames are common and cheap.",
 )
 @click.option(
     "--max-speed",

@@ -104,8 +104,8 @@ def _parse_rooms(value: str) -> list[str] | None:
     "--cell",
     type=finite(min=0, min_open=True),
     default=_DEFAULTS.cell,
-    help="Landmark grid cell side in the dataset's unit "
-    "[default: 0.15 m, i.e. 150 in a dataset in mm].",
+    help="Side of the landmark grid the clustering runs on, in the dataset's unit "
+    "[default: 0.15 m, i.e. 150 in a dataset in mm] (thin --cell is its density cell, not this).",
 )
 @click.option(
     "--yaw-scale",
