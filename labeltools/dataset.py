@@ -427,6 +427,10 @@ class DatasetWriter:
         self.tmp = tmp
         self._done = False
         self._dirs: set[Path] = set()
+        self.linked = 0
+        """Images hard-linked by :meth:`link_image` (they share their bytes with the source)."""
+        self.copied = 0
+        """Images :meth:`link_image` had to copy (another filesystem, or no hard links)."""
 
     @property
     def images_dir(self) -> Path:
@@ -464,8 +468,10 @@ class DatasetWriter:
         self._ensure_dir(dst.parent)
         try:
             os.link(src, dst)
+            self.linked += 1
         except OSError:
             shutil.copy2(src, dst)
+            self.copied += 1
         return f"{IMAGES_DIR}/{name}"
 
     def finish(

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from labeltools.dataset import Dataset
+from labeltools.provenance import step_line, tracking_line
 
 __all__ = ["COUNT_TITLES", "counts_text", "dataset_summary", "format_summary"]
 
@@ -31,7 +32,11 @@ def _counts(series: Any) -> dict[str, int]:
 
 
 def dataset_summary(ds: Dataset) -> dict[str, Any]:
-    """A JSON-serialisable summary: counts, extents, time span and provenance steps."""
+    """A JSON-serialisable summary: counts, extents, time span and provenance steps.
+
+    Each provenance step has its ``line`` (:func:`~labeltools.provenance.step_line`);
+    ``poses_from`` is the line of the ``aruco-track`` run the card records, if any.
+    """
     f = ds.frames
     out: dict[str, Any] = {
         "name": ds.card.name,
@@ -68,9 +73,18 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
     if extra:
         out["extra_columns"] = {c: ds.card.columns[c] for c in extra}
     out["provenance"] = [
-        {"step": s.step, "version": s.version, "parameters": dict(s.parameters)}
+        {
+            "step": s.step,
+            "version": s.version,
+            "parameters": dict(s.parameters),
+            "line": step_line(s),
+        }
         for s in ds.card.provenance
     ]
+    tracking = ds.card.extra.get("tracking")
+    poses = tracking_line(tracking) if isinstance(tracking, Mapping) else None
+    if poses:
+        out["poses_from"] = f"aruco-track: {poses}"
     return out
 
 
@@ -105,6 +119,11 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(f"  pose_dt: median {d['median']:.2f} ms, max {d['max']:.2f} ms")
     if s.get("extra_columns"):
         lines.append("  extra columns: " + ", ".join(s["extra_columns"]))
-    if s["provenance"]:
-        lines.append("  provenance: " + " -> ".join(p["step"] for p in s["provenance"]))
+    if s["provenance"] or s.get("poses_from"):
+        lines.append("  provenance:")
+        if s.get("poses_from"):
+            lines.append(f"    poses from {s['poses_from']}")
+        for i, p in enumerate(s["provenance"], 1):
+            line = p.get("line")
+            lines.append(f"    {i}. {p['step']} ({p['version']})" + (f": {line}" if line else ""))
     return "\n".join(lines)

@@ -375,11 +375,6 @@ def sync_frames(
             f"only {labels.n_labelled} of {len(src.frames)} frames could be labelled; check "
             "the clock offset and the tracking report"
         )
-    images = (
-        "encoded as PNG"
-        if src.frames.kind == "video"
-        else "hard-linked (copied across filesystems)"
-    )
     report = SyncReport(
         n_frames=len(src.frames),
         n_labelled=labels.n_labelled,
@@ -389,17 +384,36 @@ def sync_frames(
         n_source_poses=int(pose.usable.sum()),
         pose_dt_ms_median=float(np.median(labels.dt_ns)) * 1e-6,
         pose_dt_ms_max=float(np.max(labels.dt_ns)) * 1e-6,
-        images=images,
+        images="encoded as PNG" if src.frames.kind == "video" else "linked",
         frames_span_ns=labels.frames_span,
         poses_span_ns=labels.poses_span,
         warnings=tuple(warnings),
     )
     seq = opts.sequence or _default_sequence(src.frames)
     quality = _quality_columns(pose.table, pose.usable, labels.q)
-    card = _card(src, seq, opts, report, {c: QUALITY_COLUMNS[c] for c in quality})
-    card = dataclasses.replace(card, camera=camera)
-    _write_dataset(out, src, labels, seq, quality, card, overwrite=overwrite, progress=progress)
+    columns = {c: QUALITY_COLUMNS[c] for c in quality}
+
+    def card_for(linked: int, copied: int) -> tuple[Card, SyncReport]:
+        """The card, once it is known how the images got into the dataset."""
+        rep = _with_image_counts(report, linked, copied)
+        return dataclasses.replace(_card(src, seq, opts, rep, columns), camera=camera), rep
+
+    report = _write_dataset(
+        out, src, labels, seq, quality, card_for, overwrite=overwrite, progress=progress
+    )
     return Path(out), report
+
+
+def _with_image_counts(report: SyncReport, linked: int, copied: int) -> SyncReport:
+    """Say how the images got into the dataset, and warn that hard links share bytes."""
+    if report.images != "linked":
+        return report
+    parts = []
+    if linked:
+        parts.append(f"{linked} hard-linked (shared with the source: editing one edits both)")
+    if copied:
+        parts.append(f"{copied} copied (another filesystem, or no hard links there)")
+    return dataclasses.replace(report, images="; ".join(parts) or "none written")
 
 
 @dataclass(frozen=True)
@@ -609,12 +623,13 @@ def _write_dataset(
     labels: _Labels,
     seq: str,
     quality: dict[str, Any],
-    card: Card,
+    card_for: Callable[[int, int], tuple[Card, SyncReport]],
     *,
     overwrite: bool,
     progress: ProgressFn | None,
-) -> None:
-    """Write the labelled frames' images (linked or encoded), table and card to ``out``."""
+) -> SyncReport:
+    """Write the labelled frames' images (linked or encoded), table and card to ``out``;
+    return the report with the images' fate."""
     import pandas as pd
 
     from labeltools.dataset import open_writer
@@ -646,7 +661,9 @@ def _write_dataset(
                 **quality,
             }
         )
+        card, report = card_for(w.linked, w.copied)
         w.finish(df, card)
+    return report
 
 
 def _sorted_poses(pdf: pd.DataFrame, name: str) -> tuple[pd.DataFrame, IntArray]:

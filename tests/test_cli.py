@@ -70,7 +70,7 @@ def test_info_counts(tmp_path: Path) -> None:
     root = make_dataset(tmp_path / "ds", n=7)
     code, out, _ = run("info", str(root))
     assert code == 0
-    assert "frames: 7" in out and "run1: 7" in out and "provenance: factory" in out
+    assert "frames: 7" in out and "run1: 7" in out and "1. factory (" in out
     code, out, _ = run("info", "--json", str(root))
     assert json.loads(out)["per_sequence"] == {"run1": 7}
 

@@ -414,3 +414,38 @@ def test_poses_without_quality_columns_add_none(session: Path, tmp_path: Path) -
     ds2 = read_dataset(out2)
     assert ds2.card.extra["arena"] == report.arena
     assert set(QUALITY) <= set(ds2.frames.columns)
+
+
+def test_sync_says_how_its_images_got_into_the_dataset(tmp_path: Path) -> None:
+    """Hard links share bytes with the source: the summary says so, and counts copies."""
+    from labeltools.dataset import DatasetWriter
+    from tests.factories.trees import blank_png
+
+    src = tmp_path / "a.png"
+    src.write_bytes(blank_png())
+    (tmp_path / "w").mkdir()
+    w = DatasetWriter(tmp_path / "w")
+    w.link_image(src, "a.png")
+    assert (w.linked, w.copied) == (1, 0)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(os, "link", _no_links)
+        w.link_image(src, "b.png")
+    assert (w.linked, w.copied) == (1, 1)
+    assert (w.tmp / "images" / "b.png").read_bytes() == src.read_bytes()
+    from labeltools.onboard import SyncReport, _with_image_counts
+
+    rep = _with_image_counts(_report_stub(SyncReport), 3, 2)
+    assert rep.images.startswith("3 hard-linked (shared with the source")
+    assert "2 copied" in rep.summary()
+
+
+def _no_links(src: object, dst: object) -> None:
+    raise OSError(18, "Invalid cross-device link")
+
+
+def _report_stub(cls: type) -> object:
+    return cls(
+        n_frames=5, n_labelled=5, dropped={}, offset_ms=0.0, max_gap_ms=200.0,
+        n_source_poses=10, pose_dt_ms_median=1.0, pose_dt_ms_max=2.0, images="linked",
+        frames_span_ns=(0, 1), poses_span_ns=(0, 1),
+    )  # fmt: skip

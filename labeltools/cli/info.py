@@ -13,6 +13,9 @@ import click
 def info(dataset: str, as_json: bool) -> None:
     """Show counts per sequence / split / room / zone, extents and the card of DATASET.
 
+    The provenance lists every step that made DATASET, one line each: what it did and
+    what it dropped (--json adds the same line to each step as "line").
+
     \b
     Example:
       labeltools info demo-out/final

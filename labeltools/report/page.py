@@ -5,12 +5,14 @@ from __future__ import annotations
 import base64
 import html
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from labeltools._version import __version__
 from labeltools.dataset import Dataset
 from labeltools.info import COUNT_TITLES, counts_text, dataset_summary
+from labeltools.provenance import inputs_text, parameters_text, step_line, tracking_line
 from labeltools.report._figures import DPI, Context, Fig, Section
 
 __all__ = ["compact", "inline_code", "render_html", "table"]
@@ -103,13 +105,16 @@ def _header_html(ds: Dataset, compare: Dataset | None) -> str:
         + "</table></div>"
     )
     prov_rows = [
-        [str(i + 1), st.step, st.version, compact(dict(st.parameters)), compact(dict(st.summary))]
+        [str(i + 1), st.step, step_line(st), parameters_text(st), inputs_text(st), st.version]
         for i, st in enumerate(ds.card.provenance)
     ]
+    tracking = ds.card.extra.get("tracking")
+    poses = tracking_line(tracking) if isinstance(tracking, Mapping) else None
     prov = (
         "<div class='box'><h3>Provenance</h3>"
+        + (f"<p>Poses from aruco-track: {html.escape(poses)}</p>" if poses else "")
         + (
-            table(["#", "step", "version", "parameters", "summary"], prov_rows)
+            table(["#", "step", "what it did", "parameters", "inputs", "version"], prov_rows)
             if prov_rows
             else "<p>no steps recorded</p>"
         )
