@@ -37,6 +37,7 @@ from labeltools.report import (
     write_report,
 )
 from tests.factories.datasets import make_dataset
+from tests.factories.trees import blank_png
 
 REPO = Path(__file__).resolve().parents[1]
 CHECK_SCRIPT = REPO / "scripts" / "check_report_chromium.sh"
@@ -119,6 +120,10 @@ def make_report_dataset(root: Path, *, n: int = 600, seed: int = 0, zones: Any =
     card = card.with_step(Step("aruco-track", {"video": "overhead.mp4"}, summary={"lost": 3}))
     card = card.with_step(Step("split", {"by": "block", "test": 0.2}))
     write_dataset(frames, root, card=card)
+    png = blank_png()
+    for rel in frames["image_path"]:  # small real images, for the contact sheets
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_bytes(png)
     if zones is not None:
         (root / "zones.json").write_text(json.dumps(zones), encoding="utf-8")
     return root
@@ -180,6 +185,8 @@ def full_report(rich: dict[str, Path]) -> ReportResult:
 
 
 EXPECTED = {
+    "contact_split.png",
+    "contact_zone.png",
     "trajectories_all.png",
     "trajectory_00_run0.png",
     "trajectory_01_run1.png",
@@ -232,7 +239,12 @@ def test_html_is_self_contained(full_report: ReportResult) -> None:
 def test_minimal_dataset_skips_sections_and_says_why(tmp_path: Path) -> None:
     ds = make_dataset(tmp_path / "ds")
     r = write_report(ds, tmp_path / "rep")
-    assert set(r.figures) == {"trajectory_00_run1.png", "density.png", "sync_pose_dt.png"}
+    assert set(r.figures) == {
+        "trajectory_00_run1.png",
+        "contact_split.png",
+        "density.png",
+        "sync_pose_dt.png",
+    }
     text = r.index.read_text(encoding="utf-8")
     reasons = " ".join(r.skipped.values())
     for expected in (
@@ -398,9 +410,9 @@ def test_cli_report_end_to_end(tmp_path: Path) -> None:
     args += [str(tmp_path / "pred.parquet"), "--max-points", "500", "-o", str(out)]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output
-    assert "index.html" in r.stdout and "6 figures" in r.stdout and "40 frames" in r.stdout
+    assert "index.html" in r.stdout and "7 figures" in r.stdout and "40 frames" in r.stdout
     assert "1 predictions name frames not in the dataset" in r.stdout
-    assert "Skipped: splits: no split or fold column" in r.stdout
+    assert "Skipped: " in r.stdout and "splits: no split or fold column" in r.stdout
     assert (out / "index.html").is_file() and (out / "pred_error_map.png").is_file()
     again = CliRunner().invoke(cli, args)
     assert again.exit_code == 1 and "already exists" in again.stderr

@@ -33,6 +33,7 @@ from labeltools.errors import InputError
 from labeltools.report._data import xy_of
 from labeltools.report._figures import Context, Section, aspect, load_matplotlib, style
 from labeltools.report.arena import parse_arena
+from labeltools.report.contact import section_images
 from labeltools.report.density import section_density
 from labeltools.report.page import render_html
 from labeltools.report.predictions import prepare_predictions, section_predictions
@@ -130,6 +131,7 @@ def write_report(
             ctx.notes.extend(prepared.notes)
         builders: list[Callable[[], Section]] = [
             lambda: section_trajectory(dataset, ctx),
+            lambda: section_images(dataset, ctx),
             lambda: section_density(dataset, other, ctx),
             lambda: section_splits(dataset, ctx),
             lambda: section_zones(dataset, ctx),
