@@ -1,4 +1,5 @@
-"""``labeltools export``: write a dataset as Hugging Face Parquet shards or WebDataset tars."""
+"""``labeltools export``: write a dataset as Hugging Face Parquet shards or WebDataset tars, or
+in a visual-localisation layout (Cambridge, 7-Scenes, TUM, COLMAP, kapture)."""
 
 from __future__ import annotations
 
@@ -36,15 +37,19 @@ unsplit_option = click.option(
 
 @click.group("export")
 def export_group() -> None:
-    """Write DATASET in a format training code streams: `hf` (Parquet) or `webdataset` (tar).
+    """Write DATASET in a format training or localisation code reads.
 
-    Both write one shard set per split and refuse frames without a split unless
-    --unsplit-as says where they go. docs/exports.md shows how to load them.
+    `hf` (Parquet) and `webdataset` (tar) stream to training code; `cambridge`, `7scenes`,
+    `tum`, `colmap` and `kapture` are the visual-localisation layouts, with camera poses in
+    metres in each one's own convention (they need the onboard camera: the card's, or
+    --onboard-camera FILE). All but `tum` write each split apart and refuse frames without
+    a split unless --unsplit-as says where they go. docs/exports.md shows how to load them.
 
     \b
     Example:
       labeltools export hf final/ -o final-hf/
       labeltools export webdataset final/ -o final-wds/ --max-shard-mb 200
+      labeltools export colmap final/ -o final-colmap/ --onboard-camera onboard.yaml
     """
 
 
@@ -154,4 +159,228 @@ def webdataset(
         overwrite=overwrite,
         max_shard_frames=max_shard_frames,
         unsplit_as=unsplit_as,
+    )
+
+
+# ----------------------------------------------------------------------------- localisation
+
+camera_option = click.option(
+    "--onboard-camera",
+    "onboard_camera",
+    type=click.Path(dir_okay=False),
+    metavar="FILE",
+    help="Onboard camera file (OpenCV YAML: camera_matrix, distortion_coefficients, "
+    "image_width, image_height; mount_translation_m and mount_rotation for the mount), put "
+    "over the card's camera. Default: the card's.",
+)
+copy_option = click.option(
+    "--copy-images",
+    is_flag=True,
+    help="Copy the images (default: symbolic links to the dataset's image files).",
+)
+
+
+def _export_poses(
+    exporter: Callable[..., tuple[Path, Any]],
+    dataset: str,
+    output: str,
+    *,
+    overwrite: bool,
+    **options: Any,
+) -> None:
+    """Run a visual-localisation ``exporter`` with a progress bar, then show its report."""
+    ds = _read(dataset, output, overwrite)
+    with progress(len(ds), "Writing poses and images") as update:
+        _, report = exporter(ds, output, overwrite=overwrite, progress=update, **options)
+    report_done(report, wrote=output)
+
+
+@export_group.command("cambridge")
+@click.argument("dataset", type=click.Path())
+@output_option("Output folder (must not exist unless --overwrite).")
+@camera_option
+@unsplit_option
+@copy_option
+@overwrite_option
+def cambridge(
+    *,
+    dataset: str,
+    output: str,
+    onboard_camera: str | None,
+    unsplit_as: str | None,
+    copy_images: bool,
+    overwrite: bool,
+) -> None:
+    """Cambridge Landmarks layout: dataset_train.txt / dataset_test.txt + images.
+
+    Each line is `image X Y Z W P Q R`: the camera centre in metres and the world-to-camera
+    quaternion (w first), after 3 header lines. Other splits go to dataset_<split>.txt
+    (dataset_val.txt), which PoseNet-style loaders ignore. Needs the onboard camera's mount.
+
+    \b
+    Example:
+      labeltools export cambridge final/ -o final-cambridge/
+    """
+    from labeltools.exports.cambridge import export_cambridge
+
+    _export_poses(
+        export_cambridge,
+        dataset,
+        output,
+        overwrite=overwrite,
+        onboard_camera=onboard_camera,
+        unsplit_as=unsplit_as,
+        copy_images=copy_images,
+    )
+
+
+@export_group.command("7scenes")
+@click.argument("dataset", type=click.Path())
+@output_option("Output folder (must not exist unless --overwrite).")
+@camera_option
+@unsplit_option
+@copy_option
+@overwrite_option
+def sevenscenes(
+    *,
+    dataset: str,
+    output: str,
+    onboard_camera: str | None,
+    unsplit_as: str | None,
+    copy_images: bool,
+    overwrite: bool,
+) -> None:
+    """7-Scenes layout: seq-XX/frame-XXXXXX.color.png + .pose.txt, TrainSplit/TestSplit.txt.
+
+    Pose files are 4x4 camera-to-world matrices in metres. Each (sequence, split) pair
+    becomes one seq-XX folder (export.json maps them back); other splits are listed in
+    <Split>Split.txt (ValSplit.txt). Needs the onboard camera's mount.
+
+    \b
+    Example:
+      labeltools export 7scenes final/ -o final-7scenes/
+    """
+    from labeltools.exports.sevenscenes import export_7scenes
+
+    _export_poses(
+        export_7scenes,
+        dataset,
+        output,
+        overwrite=overwrite,
+        onboard_camera=onboard_camera,
+        unsplit_as=unsplit_as,
+        copy_images=copy_images,
+    )
+
+
+@export_group.command("tum")
+@click.argument("dataset", type=click.Path())
+@output_option("Output folder (must not exist unless --overwrite).")
+@click.option(
+    "--pose",
+    type=click.Choice(["body", "camera"]),
+    default="body",
+    show_default=True,
+    help="Robot (body) poses, or onboard camera poses (needs the camera's mount).",
+)
+@camera_option
+@overwrite_option
+def tum(
+    *, dataset: str, output: str, pose: str, onboard_camera: str | None, overwrite: bool
+) -> None:
+    """TUM trajectories: <sequence>.txt with `timestamp tx ty tz qx qy qz qw` lines.
+
+    One file per sequence, every frame in time order whatever its split; seconds, metres,
+    body- (or camera-) to-world quaternions x-first, as evo reads them. Frames without a
+    timestamp are refused.
+
+    \b
+    Example:
+      labeltools export tum final/ -o final-tum/
+      evo_traj tum final-tum/run1.txt --plot
+    """
+    from labeltools.exports.tum import export_tum
+
+    _export_poses(
+        export_tum, dataset, output, overwrite=overwrite, pose=pose, onboard_camera=onboard_camera
+    )
+
+
+@export_group.command("colmap")
+@click.argument("dataset", type=click.Path())
+@output_option("Output folder (must not exist unless --overwrite).")
+@camera_option
+@unsplit_option
+@copy_option
+@overwrite_option
+def colmap(
+    *,
+    dataset: str,
+    output: str,
+    onboard_camera: str | None,
+    unsplit_as: str | None,
+    copy_images: bool,
+    overwrite: bool,
+) -> None:
+    """COLMAP text models sparse/<split>/ with known poses, images/, hloc query lists.
+
+    images.txt holds world-to-camera poses (QW QX QY QZ, T = -R_cw C in metres);
+    cameras.txt the onboard camera (PINHOLE, OPENCV or FULL_OPENCV, COLMAP's principal
+    point). queries/<split>_with_intrinsics.txt lists every split but train for hloc.
+    Needs the onboard camera's intrinsics and mount.
+
+    \b
+    Example:
+      labeltools export colmap final/ -o final-colmap/
+      python -c "import pycolmap; print(pycolmap.Reconstruction('final-colmap/sparse/train'))"
+    """
+    from labeltools.exports.colmap import export_colmap
+
+    _export_poses(
+        export_colmap,
+        dataset,
+        output,
+        overwrite=overwrite,
+        onboard_camera=onboard_camera,
+        unsplit_as=unsplit_as,
+        copy_images=copy_images,
+    )
+
+
+@export_group.command("kapture")
+@click.argument("dataset", type=click.Path())
+@output_option("Output folder (must not exist unless --overwrite).")
+@camera_option
+@unsplit_option
+@copy_option
+@overwrite_option
+def kapture(
+    *,
+    dataset: str,
+    output: str,
+    onboard_camera: str | None,
+    unsplit_as: str | None,
+    copy_images: bool,
+    overwrite: bool,
+) -> None:
+    """kapture: mapping/ (train) and query/ (test) kaptures, other splits by name.
+
+    Each has sensors/sensors.txt (the onboard camera), records_camera.txt,
+    trajectories.txt (world-to-camera, metres) and records_data/ (the images). Needs the
+    onboard camera's intrinsics and mount.
+
+    \b
+    Example:
+      labeltools export kapture final/ -o final-kapture/
+    """
+    from labeltools.exports.kapture import export_kapture
+
+    _export_poses(
+        export_kapture,
+        dataset,
+        output,
+        overwrite=overwrite,
+        onboard_camera=onboard_camera,
+        unsplit_as=unsplit_as,
+        copy_images=copy_images,
     )

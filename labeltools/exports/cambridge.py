@@ -1,0 +1,184 @@
+"""Cambridge Landmarks export: PoseNet's ``dataset_train.txt`` / ``dataset_test.txt`` layout.
+
+The folder written by :func:`export_cambridge` is a scene directory as PoseNet-style
+loaders (and :func:`labeltools.importers.import_cambridge`) read it::
+
+    dataset_train.txt          3 header lines, then "<image> X Y Z W P Q R" per frame
+    dataset_val.txt            the same, for every other split (see below)
+    dataset_test.txt
+    run1/000000.png            the images (links, or copies with copy_images=True)
+    README.md, export.json     what this is; units, conventions, camera (machine-readable)
+
+* ``X Y Z``: the camera centre in the dataset's world frame, in **metres** (a millimetre
+  dataset is scaled by 1e-3).
+* ``W P Q R``: w-first unit quaternion of the **world-to-camera** rotation R_cw (the
+  VisualSFM convention of the original files): a world point X is ``R_cw (X - C)`` in
+  camera coordinates, the camera looking along its +z (OpenCV optical frame).
+* Camera poses come from the robot poses and the onboard camera's mount
+  (:func:`labeltools.camera.camera_poses`), so a mount is required; a dataset whose rows
+  already are camera poses has the identity mount.
+* One listing per split, ``dataset_<split>.txt``. Loaders of the original read only
+  train and test: ``dataset_val.txt`` is there for you to use (or ignore); it is never
+  merged into train.
+* Images are named ``<sequence>/<frame id>.<ext>`` (see :func:`frame_names`), so the
+  first folder is the sequence, as in the original's ``seqN/`` folders.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from labeltools._io import atomic_dir
+from labeltools._typing import PathLike
+from labeltools.exports._poses import (
+    Job,
+    PoseExportReport,
+    PoseSplit,
+    export_json,
+    fmt,
+    frame_names,
+    images_mode,
+    place_images,
+    readme,
+    renamed_warning,
+    report,
+    start,
+    suffix,
+    world_poses,
+    write_lines,
+)
+
+if TYPE_CHECKING:
+    from labeltools.camera import OnboardCamera
+    from labeltools.dataset import Dataset
+
+__all__ = ["CONVENTIONS", "export_cambridge"]
+
+#: What each value of a listing line means.
+CONVENTIONS: dict[str, str] = {
+    "image": "image path relative to the scene folder; its first folder is the sequence",
+    "X Y Z": "camera centre in the world frame, metres",
+    "W P Q R": "world-to-camera rotation R_cw as a w-first unit quaternion (W >= 0); "
+    "camera frame: x right, y down, z forward (OpenCV)",
+}
+
+_HEADER = (
+    "labeltools export (Cambridge Landmarks layout)",
+    "ImageFile, Camera Position [X Y Z W P Q R]: camera centre (m), world-to-camera quaternion",
+    "",
+)
+_RESERVED = ("README.md", "export.json")
+
+
+def export_cambridge(
+    dataset: Dataset | PathLike,
+    output: PathLike,
+    *,
+    onboard_camera: OnboardCamera | PathLike | None = None,
+    unsplit_as: str | None = None,
+    copy_images: bool = False,
+    overwrite: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Path, PoseExportReport]:
+    """Write ``dataset`` as a Cambridge Landmarks scene folder (see the module doc).
+
+    Args:
+        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
+        output: the export folder (must not exist unless ``overwrite``).
+        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
+            over the card's camera (its mount places the camera on the robot).
+        unsplit_as: the split that frames without a split go to (default: refuse them).
+        copy_images: copy the images instead of linking to the dataset's files.
+        overwrite: replace ``output`` if it is a labeltools export.
+        progress: called with the number of frames written since the last call.
+
+    Returns:
+        The output path and a :class:`~labeltools.exports.PoseExportReport`.
+
+    Raises:
+        ConfigError: no onboard camera mount (in the card or ``onboard_camera``).
+        InputError: frames without a split (and no ``unsplit_as``), missing images, a
+            frame without a usable pose.
+        OutputError: ``output`` exists, is an input, or cannot be written.
+    """
+    job = start(
+        dataset,
+        output,
+        format="cambridge",
+        onboard_camera=onboard_camera,
+        intrinsics=False,
+        mount=True,
+        unsplit_as=unsplit_as,
+        overwrite=overwrite,
+    )
+    poses = world_poses(job.ds, job.camera, pose="camera")
+    q_cw = poses.q_cw
+    names, changed = frame_names(job.ds, reserved=_RESERVED)
+    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
+    splits: dict[str, PoseSplit] = {}
+
+    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+        place_images(tmp, rels, job.images, copy=copy_images, progress=progress)
+        for split, rows in job.groups.items():
+            lines = list(_HEADER)
+            for i in rows.tolist():
+                c, q = poses.centre[i], q_cw[i]
+                lines.append(" ".join([rels[i], *(fmt(v) for v in (*c, *q))]))
+            name = f"dataset_{split}.txt"
+            write_lines(tmp / name, lines)
+            splits[split] = PoseSplit(frames=len(rows), files=(name,))
+        images = images_mode(copy_images)
+        (tmp / "export.json").write_text(
+            export_json(
+                job,
+                splits,
+                format="cambridge",
+                pose="camera",
+                conventions=CONVENTIONS,
+                images=images,
+            ),
+            encoding="utf-8",
+        )
+        (tmp / "README.md").write_text(_readme(job, splits), encoding="utf-8")
+
+    notes = []
+    if any(s not in ("train", "test") for s in splits):
+        others = ", ".join(f"dataset_{s}.txt" for s in splits if s not in ("train", "test"))
+        notes.append(f"Loaders of the original read only train and test; {others} is extra.")
+    return Path(output), report(
+        job,
+        output,
+        splits,
+        format="cambridge",
+        images=images,
+        notes=notes,
+        warnings=renamed_warning(changed),
+    )
+
+
+def _readme(job: Job, splits: dict[str, PoseSplit]) -> str:
+    layout = "\n".join(
+        [f"{s.files[0]:<22} 3 header lines, then <image> X Y Z W P Q R" for s in splits.values()]
+        + ["<sequence>/<frame>.png  the images"]
+        + ["export.json            units, conventions, camera"]
+    )
+    loading = """
+```python
+from labeltools.importers import parse_cambridge
+
+frames, report = parse_cambridge("path/to/this/folder")   # back into labeltools' convention
+```
+
+PoseNet-style loaders read `dataset_train.txt` and `dataset_test.txt` as they read an
+original Cambridge Landmarks scene.
+"""
+    return readme(
+        job,
+        title="Cambridge Landmarks export",
+        layout=layout,
+        conventions=list(CONVENTIONS.items()),
+        splits=splits,
+        loading=loading,
+    )

@@ -1,0 +1,220 @@
+"""COLMAP export: a text model per split with known poses, plus hloc query lists.
+
+The folder written by :func:`export_colmap`::
+
+    images/run1/000000.png                  every image (links, or copies)
+    sparse/train/cameras.txt                the onboard camera (CAMERA_ID 1)
+    sparse/train/images.txt                 one posed image per train frame
+    sparse/train/points3D.txt               empty: poses only, no points yet
+    sparse/val/...  sparse/test/...         the same for every other split (ground truth)
+    queries/val_with_intrinsics.txt         hloc query lists: every split but train
+    queries/test_with_intrinsics.txt
+    README.md, export.json
+
+``pycolmap.Reconstruction("OUT/sparse/train")`` (or ``colmap model_converter``) reads a
+model; image names are relative to ``OUT/images``. The train model is the map for
+hloc's ``triangulation`` from known poses; the query lists are what hloc's localisation
+reads, and the other models are their ground truth.
+
+* ``images.txt``: ``IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME`` then an empty line
+  (no 2D points). ``QW..QZ`` is the **world-to-camera** rotation R_cw (w-first, unit,
+  QW >= 0) and ``T = -R_cw C`` the world-to-camera translation, **metres** (a
+  millimetre dataset is scaled by 1e-3): a world point X is ``R_cw X + T`` in camera
+  coordinates (x right, y down, z forward). ``IMAGE_ID`` is the frame's position in the
+  dataset plus one, unique across the split models.
+* ``cameras.txt``: ``1 MODEL WIDTH HEIGHT PARAMS``: ``PINHOLE`` (fx fy cx cy) without
+  distortion, ``OPENCV`` (+ k1 k2 p1 p2) or ``FULL_OPENCV`` (+ k1 k2 p1 p2 k3 k4 k5 k6).
+  The principal point is COLMAP's: OpenCV's ``cx + 0.5, cy + 0.5`` (COLMAP's pixel
+  origin is the corner of the top-left pixel, OpenCV's its centre).
+* ``queries/<split>_with_intrinsics.txt``: ``NAME MODEL WIDTH HEIGHT PARAMS`` per frame,
+  the same camera as ``cameras.txt``.
+
+Needs the onboard camera's intrinsics and mount.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from labeltools._io import atomic_dir
+from labeltools._typing import PathLike
+from labeltools.exports._poses import (
+    Job,
+    PoseExportReport,
+    PoseSplit,
+    colmap_camera,
+    export_json,
+    fmt,
+    frame_names,
+    images_mode,
+    place_images,
+    readme,
+    renamed_warning,
+    report,
+    start,
+    suffix,
+    world_poses,
+    write_lines,
+)
+
+if TYPE_CHECKING:
+    from labeltools.camera import OnboardCamera
+    from labeltools.dataset import Dataset
+
+__all__ = ["CONVENTIONS", "export_colmap"]
+
+#: What each value means.
+CONVENTIONS: dict[str, str] = {
+    "QW QX QY QZ": "world-to-camera rotation R_cw, w-first unit quaternion (QW >= 0)",
+    "TX TY TZ": "world-to-camera translation T = -R_cw C, metres (C = camera centre)",
+    "camera frame": "x right, y down, z forward; COLMAP pixel origin at the top-left corner",
+    "cx cy": "OpenCV principal point + 0.5 (COLMAP's pixel convention)",
+    "NAME": "image path relative to images/",
+}
+
+_CAMERA_ID = 1
+
+
+def export_colmap(
+    dataset: Dataset | PathLike,
+    output: PathLike,
+    *,
+    onboard_camera: OnboardCamera | PathLike | None = None,
+    unsplit_as: str | None = None,
+    copy_images: bool = False,
+    overwrite: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Path, PoseExportReport]:
+    """Write ``dataset`` as COLMAP text models, one per split, and hloc query lists.
+
+    See the module doc for the layout and the conventions.
+
+    Args:
+        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
+        output: the export folder (must not exist unless ``overwrite``).
+        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
+            over the card's camera (intrinsics and mount are both needed).
+        unsplit_as: the split that frames without a split go to (default: refuse them).
+        copy_images: copy the images instead of linking to the dataset's files.
+        overwrite: replace ``output`` if it is a labeltools export.
+        progress: called with the number of frames written since the last call.
+
+    Returns:
+        The output path and a :class:`~labeltools.exports.PoseExportReport`.
+
+    Raises:
+        ConfigError: no onboard camera intrinsics or mount, or a distortion model COLMAP
+            does not have.
+        InputError: frames without a split (and no ``unsplit_as``), missing images, a
+            frame without a usable pose.
+        OutputError: ``output`` exists, is an input, or cannot be written.
+    """
+    job = start(
+        dataset,
+        output,
+        format="colmap",
+        onboard_camera=onboard_camera,
+        intrinsics=True,
+        mount=True,
+        unsplit_as=unsplit_as,
+        overwrite=overwrite,
+    )
+    k = job.intrinsics
+    model, params = colmap_camera(k)
+    camera_line = " ".join([model, str(k.width), str(k.height), *(fmt(v) for v in params)])
+    poses = world_poses(job.ds, job.camera, pose="camera")
+    q_cw, t_cw = poses.q_cw, poses.t_cw
+    names, changed = frame_names(job.ds)
+    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
+    splits: dict[str, PoseSplit] = {}
+    images = images_mode(copy_images)
+
+    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+        place_images(tmp / "images", rels, job.images, copy=copy_images, progress=progress)
+        for split, rows in job.groups.items():
+            model_dir = f"sparse/{split}"
+            cams = [
+                "# Camera list with one line of data per camera:",
+                "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]",
+                f"{_CAMERA_ID} {camera_line}",
+            ]
+            lines = [
+                "# Image list with two lines of data per image:",
+                "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
+                "#   POINTS2D[] as (X, Y, POINT3D_ID): none, poses only",
+            ]
+            for i in rows.tolist():
+                values = (*q_cw[i], *t_cw[i])
+                lines.append(
+                    " ".join([str(i + 1), *(fmt(v) for v in values), str(_CAMERA_ID), rels[i]])
+                )
+                lines.append("")
+            write_lines(tmp / model_dir / "cameras.txt", cams)
+            write_lines(tmp / model_dir / "images.txt", lines)
+            write_lines(
+                tmp / model_dir / "points3D.txt",
+                ["# 3D point list: none (poses only)"],
+            )
+            files = [
+                f"{model_dir}/cameras.txt",
+                f"{model_dir}/images.txt",
+                f"{model_dir}/points3D.txt",
+            ]
+            if split != "train":
+                query = f"queries/{split}_with_intrinsics.txt"
+                write_lines(tmp / query, [f"{rels[i]} {camera_line}" for i in rows.tolist()])
+                files.append(query)
+            splits[split] = PoseSplit(frames=len(rows), files=tuple(files))
+        (tmp / "export.json").write_text(
+            export_json(
+                job,
+                splits,
+                format="colmap",
+                pose="camera",
+                conventions=CONVENTIONS,
+                images=images,
+                extra={"colmap_camera": camera_line},
+            ),
+            encoding="utf-8",
+        )
+        (tmp / "README.md").write_text(_readme(job, splits), encoding="utf-8")
+
+    return Path(output), report(
+        job, output, splits, format="colmap", images=images, warnings=renamed_warning(changed)
+    )
+
+
+def _readme(job: Job, splits: dict[str, PoseSplit]) -> str:
+    first = next(iter(splits), "train")
+    layout = "\n".join(
+        [
+            "images/<sequence>/<frame>.png       every image",
+            *(f"sparse/{s}/  cameras.txt images.txt points3D.txt" for s in splits),
+            *(f"queries/{s}_with_intrinsics.txt  hloc query list" for s in splits if s != "train"),
+            "export.json                         units, conventions, camera",
+        ]
+    )
+    loading = f"""
+```python
+import pycolmap
+
+model = pycolmap.Reconstruction("path/to/this/folder/sparse/{first}")
+for image in model.images.values():
+    image.name, image.cam_from_world(), image.projection_center()
+```
+
+With hloc: triangulate the train model from known poses
+(`hloc.triangulation.main(sfm_dir, Path("sparse/train"), Path("images"), pairs, features,
+matches)`), then localise `queries/test_with_intrinsics.txt` against it and compare with
+`sparse/test`.
+"""
+    return readme(
+        job,
+        title="COLMAP export",
+        layout=layout,
+        conventions=list(CONVENTIONS.items()),
+        splits=splits,
+        loading=loading,
+    )

@@ -1,0 +1,227 @@
+"""kapture export: a ``mapping`` kapture (train) and a ``query`` kapture (test).
+
+The folder written by :func:`export_kapture` holds one kapture per split, as kapture's
+own dataset conversions lay them out::
+
+    mapping/sensors/sensors.txt             the onboard camera (device "onboard")
+    mapping/sensors/records_camera.txt      timestamp, device, image per train frame
+    mapping/sensors/trajectories.txt        timestamp, device, world-to-camera pose
+    mapping/sensors/records_data/run1/000000.png   the images (links, or copies)
+    query/sensors/...                       the same for the test split (ground truth)
+    val/sensors/...                         every other split: a kapture named after it
+    README.md, export.json
+
+``kapture.io.csv.kapture_from_dir("OUT/mapping")`` loads one. Every text file starts
+with ``# kapture format: 1.1``; values are comma separated.
+
+* ``trajectories.txt``: ``timestamp, device_id, qw, qx, qy, qz, tx, ty, tz``: the
+  **world-to-device** transform (as COLMAP's): ``q`` is R_cw (w-first, unit, qw >= 0)
+  and ``t = -R_cw C``, **metres** (a millimetre dataset is scaled by 1e-3); the camera
+  frame is x right, y down, z forward.
+* ``timestamp``: the frame's position in its kapture (0, 1, ...), which the format allows
+  ("a sequence number"); records are keyed by (timestamp, device), and real capture
+  times repeat across sequences. The image name carries the frame id.
+* ``sensors.txt``: ``onboard, onboard camera, camera, MODEL, w, h, params``: the COLMAP
+  models ``PINHOLE``, ``OPENCV`` or ``FULL_OPENCV`` with COLMAP's principal point (OpenCV
+  ``cx + 0.5``), as kapture hands its cameras to COLMAP unchanged.
+* The query kapture keeps its trajectories (the ground truth): remove
+  ``query/sensors/trajectories.txt`` before giving it to a localisation method under test.
+
+Needs the onboard camera's intrinsics and mount.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from labeltools._io import atomic_dir
+from labeltools._typing import PathLike
+from labeltools.errors import InputError
+from labeltools.exports._poses import (
+    Job,
+    PoseExportReport,
+    PoseSplit,
+    colmap_camera,
+    export_json,
+    fmt,
+    frame_names,
+    images_mode,
+    place_images,
+    readme,
+    renamed_warning,
+    report,
+    start,
+    suffix,
+    world_poses,
+    write_lines,
+)
+
+if TYPE_CHECKING:
+    from labeltools.camera import OnboardCamera
+    from labeltools.dataset import Dataset
+
+__all__ = ["CONVENTIONS", "DEVICE_ID", "FOLDERS", "export_kapture"]
+
+#: The device id of the onboard camera in every file.
+DEVICE_ID = "onboard"
+#: Split -> kapture folder; any other split's folder is its name.
+FOLDERS: dict[str, str] = {"train": "mapping", "test": "query"}
+#: What each value means.
+CONVENTIONS: dict[str, str] = {
+    "qw, qx, qy, qz": "world-to-camera rotation R_cw, w-first unit quaternion (qw >= 0)",
+    "tx, ty, tz": "world-to-camera translation t = -R_cw C, metres (C = camera centre)",
+    "camera frame": "x right, y down, z forward (OpenCV optical frame)",
+    "timestamp": "position of the frame in its kapture (0, 1, ...)",
+    "model params": "COLMAP camera model; principal point = OpenCV's + 0.5",
+}
+
+_VERSION = "# kapture format: 1.1"
+
+
+def folder_of(split: str) -> str:
+    """The kapture folder of ``split``: ``mapping`` (train), ``query`` (test), else its name."""
+    return FOLDERS.get(split, split)
+
+
+def export_kapture(
+    dataset: Dataset | PathLike,
+    output: PathLike,
+    *,
+    onboard_camera: OnboardCamera | PathLike | None = None,
+    unsplit_as: str | None = None,
+    copy_images: bool = False,
+    overwrite: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Path, PoseExportReport]:
+    """Write ``dataset`` as one kapture per split (``mapping``, ``query``, ...).
+
+    See the module doc for the layout and the conventions.
+
+    Args:
+        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
+        output: the export folder (must not exist unless ``overwrite``).
+        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
+            over the card's camera (intrinsics and mount are both needed).
+        unsplit_as: the split that frames without a split go to (default: refuse them).
+        copy_images: copy the images instead of linking to the dataset's files.
+        overwrite: replace ``output`` if it is a labeltools export.
+        progress: called with the number of frames written since the last call.
+
+    Returns:
+        The output path and a :class:`~labeltools.exports.PoseExportReport`.
+
+    Raises:
+        ConfigError: no onboard camera intrinsics or mount, or a distortion model kapture
+            does not have.
+        InputError: frames without a split (and no ``unsplit_as``), a split named like
+            another split's folder, missing images, a frame without a usable pose.
+        OutputError: ``output`` exists, is an input, or cannot be written.
+    """
+    job = start(
+        dataset,
+        output,
+        format="kapture",
+        onboard_camera=onboard_camera,
+        intrinsics=True,
+        mount=True,
+        unsplit_as=unsplit_as,
+        overwrite=overwrite,
+    )
+    folders: dict[str, str] = {}
+    for split in job.groups:
+        other = next((s for s, f in folders.items() if f == folder_of(split)), None)
+        if other is not None:
+            raise InputError(
+                f"splits {other!r} and {split!r} would both be the kapture folder "
+                f"{folder_of(split)!r} (train is 'mapping', test is 'query'); rename the "
+                "split first"
+            )
+        folders[split] = folder_of(split)
+    k = job.intrinsics
+    model, params = colmap_camera(k)
+    sensor = ", ".join(
+        [DEVICE_ID, "onboard camera", "camera", model, str(k.width), str(k.height)]
+        + [fmt(v) for v in params]
+    )
+    poses = world_poses(job.ds, job.camera, pose="camera")
+    q_cw, t_cw = poses.q_cw, poses.t_cw
+    names, changed = frame_names(job.ds)
+    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
+    splits: dict[str, PoseSplit] = {}
+    images = images_mode(copy_images)
+
+    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+        for split, rows in job.groups.items():
+            base = tmp / folders[split] / "sensors"
+            mine = {i: rels[i] for i in rows.tolist()}
+            place_images(
+                base / "records_data", mine, job.images, copy=copy_images, progress=progress
+            )
+            records = [_VERSION, "# timestamp, device_id, image_path"]
+            traj = [_VERSION, "# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz"]
+            for ts, i in enumerate(rows.tolist()):
+                records.append(f"{ts}, {DEVICE_ID}, {rels[i]}")
+                values = ", ".join(fmt(v) for v in (*q_cw[i], *t_cw[i]))
+                traj.append(f"{ts}, {DEVICE_ID}, {values}")
+            write_lines(
+                base / "sensors.txt",
+                [_VERSION, "# sensor_device_id, name, sensor_type, [sensor_params]+", sensor],
+            )
+            write_lines(base / "records_camera.txt", records)
+            write_lines(base / "trajectories.txt", traj)
+            written = ("sensors.txt", "records_camera.txt", "trajectories.txt")
+            prefix = f"{folders[split]}/sensors"
+            splits[split] = PoseSplit(
+                frames=len(rows), files=tuple(f"{prefix}/{f}" for f in written)
+            )
+        (tmp / "export.json").write_text(
+            export_json(
+                job,
+                splits,
+                format="kapture",
+                pose="camera",
+                conventions=CONVENTIONS,
+                images=images,
+                extra={"kaptures": folders, "sensor": sensor},
+            ),
+            encoding="utf-8",
+        )
+        (tmp / "README.md").write_text(_readme(job, splits, folders), encoding="utf-8")
+
+    return Path(output), report(
+        job, output, splits, format="kapture", images=images, warnings=renamed_warning(changed)
+    )
+
+
+def _readme(job: Job, splits: dict[str, PoseSplit], folders: dict[str, str]) -> str:
+    layout = "\n".join(
+        [
+            *(
+                f"{folders[s]}/sensors/  sensors.txt records_camera.txt trajectories.txt "
+                f"records_data/  ({s})"
+                for s in splits
+            ),
+            "export.json  units, conventions, camera, split -> kapture",
+        ]
+    )
+    loading = """
+```python
+import kapture.io.csv
+
+mapping = kapture.io.csv.kapture_from_dir("path/to/this/folder/mapping")
+query = kapture.io.csv.kapture_from_dir("path/to/this/folder/query")
+mapping.sensors["onboard"], mapping.trajectories[0, "onboard"]   # world-to-camera
+```
+
+kapture-localization pipelines take `mapping/` as the map and `query/` as the queries.
+"""
+    return readme(
+        job,
+        title="kapture export",
+        layout=layout,
+        conventions=list(CONVENTIONS.items()),
+        splits=splits,
+        loading=loading,
+    )

@@ -1,0 +1,219 @@
+"""7-Scenes export: ``seq-XX/frame-XXXXXX.color.png`` + ``.pose.txt``, split by sequence.
+
+The folder written by :func:`export_7scenes` is a scene directory as 7-Scenes loaders
+(and :func:`labeltools.importers.import_7scenes`) read it::
+
+    TrainSplit.txt             "sequence1" lines: the seq-XX folders of each split
+    ValSplit.txt               the same for every other split (see below)
+    TestSplit.txt
+    seq-01/frame-000000.color.png    the image (a link, or a copy with copy_images=True)
+    seq-01/frame-000000.pose.txt     4x4 camera-to-world matrix, metres
+    README.md, export.json     what this is; seq-XX -> sequence and split; units, camera
+
+* ``frame-XXXXXX.pose.txt``: the 4x4 homogeneous **camera-to-world** matrix
+  ``[R_wc | C; 0 0 0 1]``, four lines of four numbers: ``R_wc`` rotates camera coordinates
+  (OpenCV optical frame: x right, y down, z forward) into the world, ``C`` is the camera
+  centre in **metres** (a millimetre dataset is scaled by 1e-3).
+* 7-Scenes splits whole sequences, labeltools may split inside one (block splits), so
+  every (sequence, split) pair becomes its own ``seq-XX`` folder, numbered in split order
+  (train, val, test, others) then in order of first appearance; ``export.json`` and the
+  README map each back. Frames are numbered from 0 in frame order within their folder.
+* ``TrainSplit.txt`` and ``TestSplit.txt`` are what loaders of the original read; other
+  splits get ``<Split>Split.txt`` (``ValSplit.txt``), which they ignore (never merged).
+* A non-PNG image keeps its type (``frame-000000.color.jpg``), with a warning: readers
+  of the original look for ``.color.png``. No depth maps are written.
+* Camera poses need the onboard camera's mount (identity for camera-pose datasets).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from labeltools._io import atomic_dir
+from labeltools._typing import PathLike
+from labeltools.exports._poses import (
+    Job,
+    PoseExportReport,
+    PoseSplit,
+    export_json,
+    fmt,
+    images_mode,
+    place_images,
+    readme,
+    report,
+    start,
+    suffix,
+    world_poses,
+    write_lines,
+)
+
+if TYPE_CHECKING:
+    from labeltools.camera import OnboardCamera
+    from labeltools.dataset import Dataset
+
+__all__ = ["CONVENTIONS", "export_7scenes", "split_file"]
+
+#: What each file holds.
+CONVENTIONS: dict[str, str] = {
+    "frame-XXXXXX.pose.txt": "4x4 camera-to-world matrix [R_wc | C; 0 0 0 1], C in metres",
+    "camera frame": "x right, y down, z forward (OpenCV optical frame)",
+    "<Split>Split.txt": "one 'sequenceN' line per seq-XX folder of the split (N = XX)",
+    "seq-XX": "one (sequence, split) pair of the dataset (export.json: sequences)",
+}
+
+
+def split_file(split: str) -> str:
+    """``TrainSplit.txt`` for ``train``, ``ValSplit.txt`` for ``val``, ..."""
+    return f"{split[:1].upper()}{split[1:]}Split.txt"
+
+
+def export_7scenes(
+    dataset: Dataset | PathLike,
+    output: PathLike,
+    *,
+    onboard_camera: OnboardCamera | PathLike | None = None,
+    unsplit_as: str | None = None,
+    copy_images: bool = False,
+    overwrite: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Path, PoseExportReport]:
+    """Write ``dataset`` as a 7-Scenes scene folder (see the module doc).
+
+    Args:
+        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
+        output: the export folder (must not exist unless ``overwrite``).
+        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
+            over the card's camera (its mount places the camera on the robot).
+        unsplit_as: the split that frames without a split go to (default: refuse them).
+        copy_images: copy the images instead of linking to the dataset's files.
+        overwrite: replace ``output`` if it is a labeltools export.
+        progress: called with the number of frames written since the last call.
+
+    Returns:
+        The output path and a :class:`~labeltools.exports.PoseExportReport`.
+
+    Raises:
+        ConfigError: no onboard camera mount (in the card or ``onboard_camera``).
+        InputError: frames without a split (and no ``unsplit_as``), missing images, a
+            frame without a usable pose.
+        OutputError: ``output`` exists, is an input, or cannot be written.
+    """
+    job = start(
+        dataset,
+        output,
+        format="7scenes",
+        onboard_camera=onboard_camera,
+        intrinsics=False,
+        mount=True,
+        unsplit_as=unsplit_as,
+        overwrite=overwrite,
+    )
+    poses = world_poses(job.ds, job.camera, pose="camera")
+    seqs = job.ds.frames["sequence"].astype(str).to_numpy()
+    # (seq-XX number, sequence, split, rows) in split order, then first appearance.
+    folders: list[tuple[int, str, str, list[int]]] = []
+    for split, rows in job.groups.items():
+        by_seq: dict[str, list[int]] = {}
+        for i in rows.tolist():
+            by_seq.setdefault(str(seqs[i]), []).append(i)
+        for seq, members in by_seq.items():
+            folders.append((len(folders) + 1, seq, split, members))
+    rels: dict[int, str] = {}
+    for num, _, _, members in folders:
+        for k, i in enumerate(members):
+            rels[i] = f"seq-{num:02d}/frame-{k:06d}.color{suffix(job.images, i)}"
+    splits: dict[str, PoseSplit] = {}
+    images = images_mode(copy_images)
+
+    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+        place_images(
+            tmp, dict(sorted(rels.items())), job.images, copy=copy_images, progress=progress
+        )
+        for i, rel in rels.items():
+            m = np.eye(4)
+            m[:3, :3] = poses.r_wc[i]
+            m[:3, 3] = poses.centre[i]
+            pose_rel = rel.rsplit(".color", 1)[0] + ".pose.txt"
+            write_lines(tmp / pose_rel, [" ".join(fmt(v) for v in row) for row in m])
+        for split in job.groups:
+            mine = [(num, seq) for num, seq, s, _ in folders if s == split]
+            name = split_file(split)
+            write_lines(tmp / name, [f"sequence{num}" for num, _ in mine])
+            splits[split] = PoseSplit(
+                frames=len(job.groups[split]),
+                files=(name, *(f"seq-{num:02d}" for num, _ in mine)),
+            )
+        mapping: dict[str, Any] = {
+            f"seq-{num:02d}": {"sequence": seq, "split": split, "frames": len(members)}
+            for num, seq, split, members in folders
+        }
+        (tmp / "export.json").write_text(
+            export_json(
+                job,
+                splits,
+                format="7scenes",
+                pose="camera",
+                conventions=CONVENTIONS,
+                images=images,
+                extra={"sequences": mapping},
+            ),
+            encoding="utf-8",
+        )
+        (tmp / "README.md").write_text(_readme(job, splits, mapping), encoding="utf-8")
+
+    warnings = []
+    exts = {suffix(job.images, i) for i in rels}
+    if exts - {".png"}:
+        n = sum(1 for i in rels if suffix(job.images, i) != ".png")
+        warnings.append(
+            f"{n:,} image(s) are not PNG and keep their type "
+            f"({', '.join(sorted(e or 'none' for e in exts - {'.png'}))}); readers of the "
+            "original 7-Scenes look for frame-XXXXXX.color.png"
+        )
+    notes = []
+    if any(s not in ("train", "test") for s in splits):
+        others = ", ".join(split_file(s) for s in splits if s not in ("train", "test"))
+        notes.append(f"Loaders of the original read only TrainSplit/TestSplit; {others} is extra.")
+    return Path(output), report(
+        job, output, splits, format="7scenes", images=images, notes=notes, warnings=warnings
+    )
+
+
+def _readme(job: Job, splits: dict[str, PoseSplit], mapping: dict[str, Any]) -> str:
+    layout = "\n".join(
+        [f"{split_file(s):<16} sequenceN lines (seq-NN folders)" for s in splits]
+        + [
+            "seq-01/frame-000000.color.png   image",
+            "seq-01/frame-000000.pose.txt    4x4 camera-to-world, metres",
+            "export.json                     seq-XX -> sequence and split, units, camera",
+        ]
+    )
+    rows = [
+        f"| `{k}` | {v['sequence']} | {v['split']} | {v['frames']:,} |" for k, v in mapping.items()
+    ]
+    loading = (
+        """
+```python
+from labeltools.importers import parse_7scenes
+
+frames, report = parse_7scenes("path/to/this/folder")   # back into labeltools' convention
+```
+
+| folder | sequence | split | frames |
+|---|---|---|---:|
+"""
+        + "\n".join(rows)
+        + "\n"
+    )
+    return readme(
+        job,
+        title="7-Scenes export",
+        layout=layout,
+        conventions=list(CONVENTIONS.items()),
+        splits=splits,
+        loading=loading,
+    )
