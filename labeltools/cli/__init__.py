@@ -37,6 +37,8 @@ COMMANDS: dict[str, str] = {
     "sync": "sync:sync_cmd",
     "export": "export:export_group",
     "validate": "validate:validate",
+    "markers": "markers:markers",
+    "arena": "markers:arena_group",
 }
 
 
