@@ -489,3 +489,15 @@ def test_report_renders_in_headless_chromium(tmp_path: Path, full_report: Report
     # Rendered figures, not a blank or error page: many distinct colours and real contrast.
     assert float(img.std()) > 20
     assert len(np.unique(img.reshape(-1, 3)[::97], axis=0)) > 200
+
+
+def test_predictions_say_what_they_cover_and_nav_skips_empty_sections(
+    full_report: ReportResult, tmp_path: Path
+) -> None:
+    text = full_report.index.read_text(encoding="utf-8")
+    assert re.search(r"Predictions cover: test [\d,]+ of [\d,]+", text)
+    minimal = write_report(make_dataset(tmp_path / "ds"), tmp_path / "rep")
+    page = minimal.index.read_text(encoding="utf-8")
+    nav = page.split("<nav>", 1)[1].split("</nav>", 1)[0]
+    assert "href='#predictions'" not in nav and "Model predictions (skipped)" in nav
+    assert "href='#trajectory'" in nav or "href='#" in nav

@@ -38,6 +38,7 @@ __all__ = [
     "load_matplotlib",
     "new_figure",
     "palette",
+    "plain_log_ticks",
     "style",
 ]
 
@@ -190,6 +191,16 @@ def grid_edges(
     if ey[-1] <= hi[1]:
         ey = np.append(ey, ey[-1] + cell)
     return ex, ey
+
+
+def plain_log_ticks(colorbar: Any) -> None:
+    """Label a log colour bar 1, 2, 5, 10, ... (not ``2×10⁰``)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis = colorbar.ax.yaxis
+    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1 else f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def hist_bins(v: FloatArray, n: int = 60) -> list[float]:

@@ -6,7 +6,14 @@ import numpy as np
 
 from labeltools.dataset import Dataset
 from labeltools.report._data import xy_of
-from labeltools.report._figures import Context, Fig, Section, grid_edges, ground_axes
+from labeltools.report._figures import (
+    Context,
+    Fig,
+    Section,
+    grid_edges,
+    ground_axes,
+    plain_log_ticks,
+)
 
 __all__ = ["section_density"]
 
@@ -47,7 +54,8 @@ def section_density(ds: Dataset, compare: Dataset | None, ctx: Context) -> Secti
             f"median {float(np.median(occ)) if occ.size else 0:.0f}"
         )
     if mesh is not None:
-        fig.colorbar(mesh, ax=list(axes), label="frames per cell (log)", shrink=0.8)
+        bar = fig.colorbar(mesh, ax=list(axes), label="frames per cell (log)", shrink=0.8)
+        plain_log_ticks(bar)
     cell = float(ex[1] - ex[0])
     title = "Density: before vs after" if compare is not None else "Density"
     sec.figures.append(

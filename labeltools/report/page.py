@@ -26,7 +26,7 @@ margin-top:1.6em}h3{margin:.8em 0 .3em}
 .grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(620px,1fr));gap:16px;
 grid-auto-flow:row dense}
 figure{margin:0;background:#fff;border:1px solid #e3e3e3;border-radius:6px;padding:8px}
-figure img{width:100%;height:auto;display:block}figure.wide{grid-column:1/-1}
+figure img{max-width:100%;height:auto;display:block;margin:auto}figure.wide{grid-column:1/-1}
 figcaption{font-size:.85em;color:#444;margin-top:6px}figcaption b{color:#222}
 table{border-collapse:collapse;font-size:.85em;background:#fff}
 td,th{border:1px solid #ddd;padding:3px 8px;text-align:left;vertical-align:top}
@@ -137,6 +137,14 @@ def _img_tag(out: Path, fig: Fig) -> str:
     )
 
 
+def _nav_item(s: Section) -> str:
+    """A link to a section with something in it; a section that only says what it skipped
+    is named without a link (a link that jumps to nothing is a bug to the reader)."""
+    if s.figures or s.html:
+        return f"<a href='#{s.key}'>{html.escape(s.title)}</a>"
+    return f"<span class='skip' title='skipped'>{html.escape(s.title)} (skipped)</span> "
+
+
 def render_html(ds: Dataset, compare: Dataset | None, sections: list[Section], ctx: Context) -> str:
     """The whole page: header (card, provenance), notes, what was skipped, the sections."""
     name = ds.card.name or "dataset"
@@ -150,9 +158,7 @@ def render_html(ds: Dataset, compare: Dataset | None, sections: list[Section], c
         f"<p>labeltools {html.escape(__version__)}; {len(ctx.figures)} figures. "
         "Every image is embedded in this file (the PNGs beside it are the same images).</p>",
         _header_html(ds, compare),
-        "<nav><b>Sections:</b> "
-        + "".join(f"<a href='#{s.key}'>{html.escape(s.title)}</a>" for s in sections)
-        + "</nav>",
+        "<nav><b>Sections:</b> " + "".join(_nav_item(s) for s in sections) + "</nav>",
     ]
     for n in ctx.notes:
         parts.append(f"<p class='note'>Note: {inline_code(n)}</p>")

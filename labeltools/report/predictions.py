@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,6 +96,8 @@ class Predictions:
     summary: pd.DataFrame
     """targets.pose_errors' summary: index 'all' then rooms."""
     notes: tuple[str, ...]
+    covers: str = ""
+    """Which frames the predictions cover, by split ("test 120 of 120, val 3 of 80")."""
 
 
 def prepare_predictions(ds: Dataset, predictions: pd.DataFrame | PathLike) -> Predictions:
@@ -139,7 +142,19 @@ def prepare_predictions(ds: Dataset, predictions: pd.DataFrame | PathLike) -> Pr
     per["pos_err"] = errs.per_frame["position_error"].to_numpy()
     per["yaw_err"] = angle_diff(per["yaw_pred"].to_numpy(), per["yaw_true"].to_numpy())
     notes.append(f"predictions: {len(per):,} of {len(truth):,} dataset frames have one")
-    return Predictions(per=per, summary=errs.summary, notes=tuple(notes))
+    return Predictions(
+        per=per, summary=errs.summary, notes=tuple(notes), covers=_coverage(truth, t)
+    )
+
+
+def _coverage(truth: pd.DataFrame, matched: pd.DataFrame) -> str:
+    """``test 120 of 120, val 3 of 80``: predicted frames per split (or in all)."""
+    if "split" not in truth.columns or truth["split"].isna().all():
+        return f"{len(matched):,} of {len(truth):,} frames (the dataset has no split)"
+    have = matched["split"].astype("string").fillna("no split").value_counts()
+    total = truth["split"].astype("string").fillna("no split").value_counts()
+    order = sorted(total.index, key=lambda s: ({"test": 0, "val": 1, "train": 2}.get(s, 3), s))
+    return ", ".join(f"{s} {int(have.get(s, 0)):,} of {int(total[s]):,}" for s in order)
 
 
 def section_predictions(prepared: Predictions | None, ctx: Context) -> Section:
@@ -157,6 +172,7 @@ def section_predictions(prepared: Predictions | None, ctx: Context) -> Section:
     sec.figures.append(_arrows(ctx, per, true_xy, pred_xy))
     sec.figures.append(_error_histograms(ctx, per))
     sec.figures.append(_error_map(ctx, true_xy, per["pos_err"].to_numpy()))
+    sec.html.insert(0, f"<p>Predictions cover: {html.escape(prepared.covers)}.</p>")
     sec.html.append(_room_table(prepared.summary, ctx.units))
     return sec
 
