@@ -261,10 +261,9 @@ def _thin_zone_split(
             test=0.2,
             val=0.16,
             by="block",
-            block_s=1.0,
             seed=seed,
         )
-    echo("== split --by block --block-s 1\n" + _text(split_report))
+    echo("== split --by block\n" + _text(split_report))
 
 
 def _report(

@@ -79,7 +79,7 @@ ObjArray: TypeAlias = npt.NDArray[np.object_]
 SPLIT_ORDER: tuple[str, str, str] = ("test", "val", "train")
 DEFAULT_BLOCK_S = 30.0
 #: How many blocks the default block length aims for in the longest sequence.
-BLOCKS_PER_SEQUENCE = 20
+BLOCKS_PER_SEQUENCE = 16
 #: The default block length, in words (summaries and help).
 BLOCK_RULE = (
     f"the longest sequence / {BLOCKS_PER_SEQUENCE}, rounded down to 1-2-5 s, "

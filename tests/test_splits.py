@@ -313,8 +313,8 @@ def test_default_block_length_follows_the_longest_sequence() -> None:
         t = np.linspace(0, seconds * 1e9, 201).astype(np.int64)
         return pd.DataFrame({"sequence": "s", "timestamp_ns": t})
 
-    assert default_block_s(frames_over(20.0)) == 1.0  # 20 s / 20
-    assert default_block_s(frames_over(50.0)) == 2.0  # 2.5 s rounded down to 1-2-5
+    assert default_block_s(frames_over(20.0)) == 1.0  # 20 s / 16 = 1.25, rounded down
+    assert default_block_s(frames_over(50.0)) == 2.0  # 3.1 s rounded down to 1-2-5
     assert default_block_s(frames_over(110.0)) == 5.0
     assert default_block_s(frames_over(3600.0)) == DEFAULT_BLOCK_S  # capped
     assert default_block_s(pd.DataFrame({"sequence": ["s"]})) == DEFAULT_BLOCK_S  # no times
@@ -336,5 +336,5 @@ def test_a_short_session_splits_with_the_default_blocks_and_says_so() -> None:
     rep = res.report
     assert rep.block_s == 1.0 and rep.block_s_is_default
     assert all(rep.counts[p] > 0 for p in ("train", "val", "test"))
-    assert "1 s blocks (default: the longest sequence / 20" in rep.summary()
+    assert "1 s blocks (default: the longest sequence / 16" in rep.summary()
     assert assign_splits(frames, block_s=1.0, seed=0).values.tolist() == res.values.tolist()
