@@ -24,10 +24,13 @@ step by step; :func:`spectral_zones` is what the rooms and the step use.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import importlib
 import logging
 import math
-from collections.abc import Mapping, Sequence
+import os
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -62,6 +65,19 @@ _DENSE_EIGEN_BELOW = 300
 # so the wanted eigenvalues are the best separated ones of (L - sigma I)^-1.
 _SIGMA = -1e-5
 _MAX_COARSEN = 30
+#: What the one-thread block of :func:`spectral_zones` imports (its lazy imports): loaded
+#: before the limit, which only reaches the thread pools (BLAS, OpenMP) already loaded. A
+#: new import in the block goes here (tests/test_zones_threads.py finds pools loaded late).
+_BLOCK_MODULES = (
+    "scipy.linalg",
+    "scipy.sparse",
+    "scipy.sparse.csgraph",
+    "scipy.sparse.linalg",
+    "scipy.spatial",
+    "scipy.spatial.distance",
+    "sklearn.cluster",
+    "sklearn.metrics",
+)
 
 
 def spectral_zones(
@@ -126,12 +142,7 @@ def spectral_zones(
     # A room needs 2 cells per zone; larger k are not tried.
     ks_possible = [k for k in ks if 2 * k <= m]
 
-    from threadpoolctl import threadpool_limits
-
-    # One thread: these problems are small (<= max_representatives cells, `sample` frames),
-    # threads oversubscribe busy machines badly, and k-means' threaded reductions would
-    # make the zones depend on the machine's core count.
-    with threadpool_limits(limits=1):
+    with _one_thread():
         sample_idx = _sample(n, opts.sample, sample_seed)
         scorer = _Scorer(_distances(features[sample_idx]), reps.inverse[sample_idx])
         embedding = _embed(
@@ -189,6 +200,30 @@ def _inputs(
         raise ParameterError(f"yaw has {len(heading)} values for {len(pos)} positions")
     _check_finite(heading, "heading")
     return pos, heading, opts.yaw_scale_in(units)
+
+
+@contextlib.contextmanager
+def _one_thread() -> Iterator[None]:
+    """Run the block with every BLAS and OpenMP thread pool limited to one thread.
+
+    One thread: these problems are small (<= max_representatives cells, `sample` frames),
+    threads oversubscribe busy machines badly, and k-means' threaded reductions would make
+    the zones depend on the machine's core count. ``threadpool_limits`` only limits the
+    pools loaded when it is entered, and scipy's BLAS and scikit-learn's OpenMP load with
+    their modules: import those first, or a process's first call (the CLI's only one) runs
+    them with every core.
+    """
+    for name in _BLOCK_MODULES:
+        importlib.import_module(name)
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    with threadpool_limits(limits=1):
+        if log.isEnabledFor(logging.DEBUG):
+            pools = ", ".join(
+                f"{os.path.basename(p['filepath'])}: {p['num_threads']}" for p in threadpool_info()
+            )
+            log.debug("threads per pool in the one-thread block: %s", pools)
+        yield
 
 
 # ----------------------------------------------------------------------------- choosing k
