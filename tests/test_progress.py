@@ -120,3 +120,20 @@ def test_verbosity_flags_work_after_the_command_too(tmp_path: Path) -> None:
     assert "INFO" not in plain.stderr
     bad = run("thin", "missing", "--threshold", "2", "-o", str(tmp_path / "d"), "-q")
     assert bad.returncode == 2 and bad.stderr.count("error:") == 1
+
+
+def test_work_without_updates_says_it_started_once_it_takes_a_while() -> None:
+    import time as _time
+
+    out = io.StringIO()
+    p = Progress(None, "thinning", "plain", stream=out, interval_s=0.05)
+    _time.sleep(0.3)
+    p.close()
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "thinning: started"
+    assert lines[-1].startswith("thinning: done, 0 in ")
+    quick = io.StringIO()
+    q = Progress(None, "thinning", "plain", stream=quick, interval_s=10.0)
+    q.close()
+    _time.sleep(0.05)
+    assert quick.getvalue() == ""

@@ -10,6 +10,8 @@ The mode comes from ``--progress`` (``auto`` by default: ``bar`` when stderr is 
   if shorter); after that it prints one line every ``LABELTOOLS_PROGRESS_INTERVAL`` seconds
   (default :data:`PLAIN_INTERVAL_S`) and a last line with the total time; ``bar`` redraws one
   line at most :data:`BAR_HZ` times a second;
+* work that reports no progress (a dataset-wide step) gets a ``started`` line once it has
+  taken :data:`ETA_MIN_SECONDS`, and the last line;
 * work that fails ends without a "done" line (the error says what happened).
 """
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import IO, Literal, TypeAlias
@@ -96,8 +99,28 @@ class Progress:
         self._last = self.started + min(ETA_MIN_SECONDS, self.interval_s) - self.interval_s
         self._printed = False
         self._closed = False
+        self._lock = threading.Lock()
+        self._timer: threading.Timer | None = None
         if mode == "bar":
             self._draw()
+        elif mode == "plain":
+            # Work that reports no progress (or not yet) still says it started, once it
+            # has taken a while: a log that stays silent for minutes looks hung.
+            delay = min(ETA_MIN_SECONDS, self.interval_s)
+            self._timer = threading.Timer(delay, self._started_line)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def _started_line(self) -> None:
+        with self._lock:
+            if not self._printed and not self._closed:
+                self._printed = True
+                what = f" ({self.length:,} to do)" if self.length is not None else ""
+                self._write(f"{self.label}: started{what}\n")
+
+    def _stop_timer(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
 
     def update(self, n: int) -> None:
         """``n`` more units done."""
@@ -108,17 +131,20 @@ class Progress:
         now = self.clock()
         if self.mode == "plain" and now - self._last >= self.interval_s:
             self._last = now
-            self._printed = True
-            self._write(self.status(now) + "\n")
+            with self._lock:
+                self._printed = True
+                self._write(self.status(now) + "\n")
         elif self.mode == "bar" and now - self._last >= 1.0 / BAR_HZ:
             self._last = now
             self._draw(now)
 
     def close(self) -> None:
         """The last line: what was done, in how long (plain: only after a long run)."""
-        if self._closed:
-            return
-        self._closed = True
+        self._stop_timer()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
         if self.mode == "none":
             return
         now = self.clock()
@@ -134,9 +160,11 @@ class Progress:
 
     def abort(self) -> None:
         """The work failed: end the bar's line so the error starts on its own; no summary."""
-        if not self._closed and self.mode == "bar":
-            self._write("\n")
-        self._closed = True
+        self._stop_timer()
+        with self._lock:
+            if not self._closed and self.mode == "bar":
+                self._write("\n")
+            self._closed = True
 
     def status(self, now: float | None = None) -> str:
         """``tracking: 120/600 (20%), 65.2/s, ETA 0:07`` (rate and ETA once meaningful)."""

@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, report_done
+from labeltools.cli._common import finite, output_option, overwrite_option, progress, report_done
 from labeltools.importers import CambridgeOptions, ColdOptions, ImportReport
 
 _SKIP_HELP = "Skip malformed lines and report them, instead of failing on the first."
@@ -21,7 +21,8 @@ _INPUT_DIR = click.Path(path_type=str)
 def _run(importer: Callable[..., Path], *inputs: Any, output: str, **options: Any) -> None:
     """Run ``importer(*inputs, output, **options)``, then show its report."""
     reports: list[ImportReport] = []
-    importer(*inputs, output, on_report=reports.append, **options)
+    with progress(None, "importing"):
+        importer(*inputs, output, on_report=reports.append, **options)
     report_done(reports[0], wrote=output)
 
 

@@ -7,7 +7,14 @@ from typing import Any
 
 import click
 
-from labeltools.cli._common import F, finite, output_option, overwrite_option, report_done
+from labeltools.cli._common import (
+    F,
+    finite,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 from labeltools.splits import BLOCK_RULE, DEFAULT_TEST, DEFAULT_VAL, split_dataset
 
 
@@ -84,5 +91,6 @@ def split(
         ]
         if given:
             raise click.UsageError(f"--folds cannot be combined with {' and '.join(given)}")
-    out, report = split_dataset(dataset, output, folds=folds, overwrite=overwrite, **params)
+    with progress(None, "splitting"):
+        out, report = split_dataset(dataset, output, folds=folds, overwrite=overwrite, **params)
     report_done(report, wrote=out)

@@ -6,7 +6,7 @@ from typing import Any
 
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, report_done
+from labeltools.cli._common import finite, output_option, overwrite_option, progress, report_done
 from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
 
 
@@ -64,5 +64,6 @@ def thin(
       labeltools thin raw/ --threshold 20 -o thinned/
       labeltools thin raw/ --threshold 5 --cell 100 --yaw-bins 1 -o thinned/
     """
-    out, report = thin_dataset(dataset, output, overwrite=overwrite, **params)
+    with progress(None, "thinning"):
+        out, report = thin_dataset(dataset, output, overwrite=overwrite, **params)
     report_done(report, wrote=out)
