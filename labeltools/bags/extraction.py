@@ -55,6 +55,7 @@ from labeltools.errors import BagError, ParameterError
 from labeltools.sync.options import MatchFields, MatchOptions, check_int_range, match_options
 
 if TYPE_CHECKING:
+    from labeltools.camera import OnboardCamera
     from labeltools.dataset import Card, DatasetWriter
 
 __all__ = [
@@ -172,6 +173,7 @@ def extract(
     image_format: ImageFormat = DEFAULT_IMAGE_FORMAT,
     jpeg_quality: int = JPEG_QUALITY,
     typedefs: Mapping[str, Any] | None = None,
+    camera: OnboardCamera | None = None,
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
     **match_fields: Unpack[MatchFields],
@@ -195,6 +197,7 @@ def extract(
             ``jpg`` or ``png`` (re-encoded only when the source is not already that).
         jpeg_quality: JPEG quality when encoding.
         typedefs: extra message definitions (see :func:`load_typedefs`).
+        camera: the onboard camera for the card (see :func:`labeltools.bags.camera.bag_camera`).
         overwrite: replace an existing ``out``.
         progress: called with the number of image messages handled, as they are.
         **match_fields: single matching options by name, replacing those of ``match``:
@@ -252,7 +255,8 @@ def extract(
                 warnings=tuple(w for r in reports for w in r.warnings),
             )
             fingerprints = {p: fut.result() for p, fut in hashes.items()}
-            writer.finish(_frames_table(parts), _card(report, opts, fingerprints))
+            card = dataclasses.replace(_card(report, opts, fingerprints), camera=camera)
+            writer.finish(_frames_table(parts), card)
     finally:
         for fut in hashes.values():
             fut.cancel()

@@ -17,6 +17,7 @@ from labeltools.cli._common import (
     Finite,
     finite,
     milliseconds,
+    onboard_camera_option,
     options_of,
     output_option,
     overwrite_option,
@@ -28,9 +29,47 @@ from labeltools.sync.options import MATCH_MODES, MatchOptions
 
 if TYPE_CHECKING:
     from labeltools.bags import BagInfo, TopicStats
+    from labeltools.camera import OnboardCamera
 
 #: The library's defaults, which the options show and use.
 _MATCH = MatchOptions()
+
+
+def _tf_source(tf_frames: str | None) -> str:
+    """The SOURCE (child) frame of ``--tf-frames TARGET,SOURCE`` / ``PARENT:CHILD``."""
+    if not tf_frames:
+        return "base_link"
+    return tf_frames.replace(":", ",").split(",")[-1].strip() or "base_link"
+
+
+def _camera(
+    first: Any,
+    image_topic: str,
+    typedefs: dict[str, Any] | None,
+    *,
+    camera_frame: str | None,
+    body_frame: str,
+    info_topic: str | None,
+    camera_file: str | None,
+) -> OnboardCamera | None:
+    """The card's onboard camera: from the first recording (TF mount, CameraInfo), with a
+    camera file's parts taking precedence."""
+    from labeltools.bags import open_bag
+    from labeltools.bags.camera import bag_camera
+    from labeltools.camera import read_onboard_camera
+
+    with open_bag(first, typedefs=typedefs) as bag:
+        camera = bag_camera(
+            bag,
+            image_topic,
+            camera_frame=camera_frame,
+            body_frame=body_frame,
+            info_topic=info_topic,
+        )
+    if camera_file is None:
+        return camera
+    given = read_onboard_camera(camera_file)
+    return given if camera is None else camera.merged(given)
 
 
 def _typedefs(paths: Sequence[str]) -> dict[str, Any] | None:
@@ -349,6 +388,26 @@ MAX_AGE_PENALTY = 1e6
     is_flag=True,
     help="Read all BAGS as parts of one ROS1 recording (one sequence) instead of one each.",
 )
+@click.option(
+    "--camera-frame",
+    metavar="FRAME",
+    help="TF frame of the onboard camera: its mount on the robot (from --body-frame, through "
+    "/tf_static and /tf) goes into the card. A frame named *optical* is taken as z forward, "
+    "any other as a REP 103 frame (x forward).",
+)
+@click.option(
+    "--body-frame",
+    metavar="FRAME",
+    help="The robot frame the mount is measured from [default: SOURCE of --tf-frames, else "
+    "base_link].",
+)
+@click.option(
+    "--camera-info-topic",
+    metavar="TOPIC",
+    help="CameraInfo topic giving the intrinsics [default: camera_info beside the image "
+    "topic, when recorded].",
+)
+@onboard_camera_option
 @_msg_option
 @output_option("Dataset directory to create (must not exist unless --overwrite).")
 @overwrite_option
@@ -358,6 +417,10 @@ def bag_extract(
     image_topic: str,
     merge: bool,
     typedefs: tuple[str, ...],
+    camera_frame: str | None,
+    body_frame: str | None,
+    camera_info_topic: str | None,
+    onboard_camera: str | None,
     output: str,
     overwrite: bool,
     **params: Any,
@@ -379,6 +442,15 @@ def bag_extract(
     defs = _typedefs(typedefs)
     match = options_of(MatchOptions, params)
     items: list[Any] = [list(bags)] if merge else list(bags)
+    camera = _camera(
+        items[0],
+        image_topic,
+        defs,
+        camera_frame=camera_frame,
+        body_frame=body_frame or _tf_source(params.get("tf_frames")),
+        info_topic=camera_info_topic,
+        camera_file=onboard_camera,
+    )
     total: int | None = None
     if show_progress():
         total = 0
@@ -392,6 +464,7 @@ def bag_extract(
             image_topic=image_topic,
             match=match,
             typedefs=defs,
+            camera=camera,
             overwrite=overwrite,
             progress=update,
             **params,
