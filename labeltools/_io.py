@@ -59,7 +59,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 OutputKind: TypeAlias = Literal[
-    "dataset", "report", "session", "demo", "export", "poses", "predictions", "schema"
+    "dataset", "report", "session", "demo", "export", "poses", "predictions", "schema", "camera"
 ]
 
 #: The file in every folder output that says labeltools wrote it and what it holds.
@@ -73,8 +73,12 @@ _KIND_NAMES: dict[str, str] = {
     "poses": "poses table",
     "predictions": "predictions table",
     "schema": "schema file",
+    "camera": "camera file (labeltools calibrate)",
 }
-_FILE_KINDS = frozenset({"poses", "predictions", "schema"})
+_FILE_KINDS = frozenset({"poses", "predictions", "schema", "camera"})
+#: A camera file labeltools calibrate wrote says so in its ``generator`` key.
+_CAMERA_GENERATOR = re.compile(rb"generator\W{1,6}labeltools calibrate")
+_CAMERA_SUFFIXES = (".yaml", ".yml", ".xml", ".json")
 
 
 # ----------------------------------------------------------------------------- paths
@@ -207,6 +211,14 @@ def _file_kind(p: Path) -> str | None:
     doc = _read_json(p) if p.suffix == ".json" else None
     if isinstance(doc, dict) and {"table", "schema_version", "fields"} <= doc.keys():
         return "schema"
+    if p.suffix.lower() in _CAMERA_SUFFIXES and p.is_file():
+        try:
+            with p.open("rb") as fh:
+                head = fh.read(1 << 20)
+        except OSError:
+            return None
+        if _CAMERA_GENERATOR.search(head):
+            return "camera"
     return None
 
 

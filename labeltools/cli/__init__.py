@@ -39,6 +39,7 @@ COMMANDS: dict[str, str] = {
     "validate": "validate:validate",
     "markers": "markers:markers",
     "arena": "markers:arena_group",
+    "calibrate": "calibrate:calibrate",
 }
 
 
