@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import F, finite, output_option, overwrite_option, progress, report_done
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -180,6 +180,22 @@ copy_option = click.option(
 )
 
 
+def _split_export(f: F) -> F:
+    """The options every split-wise localisation export takes (TUM has its own)."""
+    for option in reversed(
+        (
+            click.argument("dataset", type=click.Path()),
+            output_option("Output folder (must not exist unless --overwrite)."),
+            camera_option,
+            unsplit_option,
+            copy_option,
+            overwrite_option,
+        )
+    ):
+        f = option(f)
+    return f
+
+
 def _export_poses(
     exporter: Callable[..., tuple[Path, Any]],
     dataset: str,
@@ -196,21 +212,8 @@ def _export_poses(
 
 
 @export_group.command("cambridge")
-@click.argument("dataset", type=click.Path())
-@output_option("Output folder (must not exist unless --overwrite).")
-@camera_option
-@unsplit_option
-@copy_option
-@overwrite_option
-def cambridge(
-    *,
-    dataset: str,
-    output: str,
-    onboard_camera: str | None,
-    unsplit_as: str | None,
-    copy_images: bool,
-    overwrite: bool,
-) -> None:
+@_split_export
+def cambridge(*, dataset: str, output: str, **options: Any) -> None:
     """Cambridge Landmarks layout: dataset_train.txt / dataset_test.txt + images.
 
     Each line is `image X Y Z W P Q R`: the camera centre in metres and the world-to-camera
@@ -223,33 +226,12 @@ def cambridge(
     """
     from labeltools.exports.cambridge import export_cambridge
 
-    _export_poses(
-        export_cambridge,
-        dataset,
-        output,
-        overwrite=overwrite,
-        onboard_camera=onboard_camera,
-        unsplit_as=unsplit_as,
-        copy_images=copy_images,
-    )
+    _export_poses(export_cambridge, dataset, output, **options)
 
 
 @export_group.command("7scenes")
-@click.argument("dataset", type=click.Path())
-@output_option("Output folder (must not exist unless --overwrite).")
-@camera_option
-@unsplit_option
-@copy_option
-@overwrite_option
-def sevenscenes(
-    *,
-    dataset: str,
-    output: str,
-    onboard_camera: str | None,
-    unsplit_as: str | None,
-    copy_images: bool,
-    overwrite: bool,
-) -> None:
+@_split_export
+def sevenscenes(*, dataset: str, output: str, **options: Any) -> None:
     """7-Scenes layout: seq-XX/frame-XXXXXX.color.png + .pose.txt, TrainSplit/TestSplit.txt.
 
     Pose files are 4x4 camera-to-world matrices in metres. Each (sequence, split) pair
@@ -262,15 +244,7 @@ def sevenscenes(
     """
     from labeltools.exports.sevenscenes import export_7scenes
 
-    _export_poses(
-        export_7scenes,
-        dataset,
-        output,
-        overwrite=overwrite,
-        onboard_camera=onboard_camera,
-        unsplit_as=unsplit_as,
-        copy_images=copy_images,
-    )
+    _export_poses(export_7scenes, dataset, output, **options)
 
 
 @export_group.command("tum")
@@ -307,21 +281,8 @@ def tum(
 
 
 @export_group.command("colmap")
-@click.argument("dataset", type=click.Path())
-@output_option("Output folder (must not exist unless --overwrite).")
-@camera_option
-@unsplit_option
-@copy_option
-@overwrite_option
-def colmap(
-    *,
-    dataset: str,
-    output: str,
-    onboard_camera: str | None,
-    unsplit_as: str | None,
-    copy_images: bool,
-    overwrite: bool,
-) -> None:
+@_split_export
+def colmap(*, dataset: str, output: str, **options: Any) -> None:
     """COLMAP text models sparse/<split>/ with known poses, images/, hloc query lists.
 
     images.txt holds world-to-camera poses (QW QX QY QZ, T = -R_cw C in metres);
@@ -336,33 +297,12 @@ def colmap(
     """
     from labeltools.exports.colmap import export_colmap
 
-    _export_poses(
-        export_colmap,
-        dataset,
-        output,
-        overwrite=overwrite,
-        onboard_camera=onboard_camera,
-        unsplit_as=unsplit_as,
-        copy_images=copy_images,
-    )
+    _export_poses(export_colmap, dataset, output, **options)
 
 
 @export_group.command("kapture")
-@click.argument("dataset", type=click.Path())
-@output_option("Output folder (must not exist unless --overwrite).")
-@camera_option
-@unsplit_option
-@copy_option
-@overwrite_option
-def kapture(
-    *,
-    dataset: str,
-    output: str,
-    onboard_camera: str | None,
-    unsplit_as: str | None,
-    copy_images: bool,
-    overwrite: bool,
-) -> None:
+@_split_export
+def kapture(*, dataset: str, output: str, **options: Any) -> None:
     """kapture: mapping/ (train) and query/ (test) kaptures, other splits by name.
 
     Each has sensors/sensors.txt (the onboard camera), records_camera.txt,
@@ -375,12 +315,4 @@ def kapture(
     """
     from labeltools.exports.kapture import export_kapture
 
-    _export_poses(
-        export_kapture,
-        dataset,
-        output,
-        overwrite=overwrite,
-        onboard_camera=onboard_camera,
-        unsplit_as=unsplit_as,
-        copy_images=copy_images,
-    )
+    _export_poses(export_kapture, dataset, output, **options)
