@@ -99,25 +99,13 @@ def export_kapture(
 
     See the module doc for the layout and the conventions.
 
-    Args:
-        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
-        output: the export folder (must not exist unless ``overwrite``).
-        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
-            over the card's camera (intrinsics and mount are both needed).
-        unsplit_as: the split that frames without a split go to (default: refuse them).
-        copy_images: copy the images instead of linking to the dataset's files.
-        overwrite: replace ``output`` if it is a labeltools export.
-        progress: called with the number of frames written since the last call.
-
-    Returns:
-        The output path and a :class:`~labeltools.exports.PoseExportReport`.
+    Parameters, return value and the other errors are those of
+    :func:`~labeltools.exports.cambridge.export_cambridge`; the camera must have
+    intrinsics as well as a mount.
 
     Raises:
         ConfigError: no onboard camera intrinsics or mount, or a distortion model kapture
             does not have.
-        InputError: frames without a split (and no ``unsplit_as``), a split named like
-            another split's folder, missing images, a frame without a usable pose.
-        OutputError: ``output`` exists, is an input, or cannot be written.
     """
     job = start(
         dataset,

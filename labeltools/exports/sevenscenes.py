@@ -83,24 +83,8 @@ def export_7scenes(
 ) -> tuple[Path, PoseExportReport]:
     """Write ``dataset`` as a 7-Scenes scene folder (see the module doc).
 
-    Args:
-        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
-        output: the export folder (must not exist unless ``overwrite``).
-        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
-            over the card's camera (its mount places the camera on the robot).
-        unsplit_as: the split that frames without a split go to (default: refuse them).
-        copy_images: copy the images instead of linking to the dataset's files.
-        overwrite: replace ``output`` if it is a labeltools export.
-        progress: called with the number of frames written since the last call.
-
-    Returns:
-        The output path and a :class:`~labeltools.exports.PoseExportReport`.
-
-    Raises:
-        ConfigError: no onboard camera mount (in the card or ``onboard_camera``).
-        InputError: frames without a split (and no ``unsplit_as``), missing images, a
-            frame without a usable pose.
-        OutputError: ``output`` exists, is an input, or cannot be written.
+    Parameters, return value and errors are those of
+    :func:`~labeltools.exports.cambridge.export_cambridge`.
     """
     job = start(
         dataset,
