@@ -29,3 +29,11 @@ def shared_fixture(*parts: str) -> Path:
     if not p.exists():
         pytest.skip(f"real fixture {p} is not available (it lives outside the repository)")
     return p
+
+
+@pytest.fixture(autouse=True)
+def _no_progress_lines(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Commands print no progress in tests: whether a plain ``started`` line appears
+    depends on how long a step takes on a loaded machine, and tests compare stderr. The
+    progress tests (tests/test_progress.py) choose their mode explicitly."""
+    monkeypatch.setenv("LABELTOOLS_PROGRESS", "none")

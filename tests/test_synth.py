@@ -616,7 +616,7 @@ def test_cli_simulate_help_and_usage_errors() -> None:
     runner = CliRunner()
     res = runner.invoke(cli, ["simulate", "--help"])
     assert res.exit_code == 0
-    assert "Example:" in res.output and "labeltools simulate --out" in res.output
+    assert "Example:" in res.output and "labeltools simulate -o" in res.output
     res = runner.invoke(cli, ["simulate", "--out", "x", "--frames", "1"])
     assert res.exit_code == 2
 

@@ -35,6 +35,7 @@ from labeltools.report._figures import Context, Section, aspect, load_matplotlib
 from labeltools.report.arena import parse_arena
 from labeltools.report.contact import section_images
 from labeltools.report.density import section_density
+from labeltools.report.overhead import section_overhead
 from labeltools.report.page import render_html
 from labeltools.report.predictions import prepare_predictions, section_predictions
 from labeltools.report.quality import section_quality
@@ -132,6 +133,7 @@ def write_report(
         builders: list[Callable[[], Section]] = [
             lambda: section_trajectory(dataset, ctx),
             lambda: section_images(dataset, ctx),
+            lambda: section_overhead(dataset, ctx),
             lambda: section_density(dataset, other, ctx),
             lambda: section_splits(dataset, ctx),
             lambda: section_zones(dataset, ctx),

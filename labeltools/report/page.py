@@ -146,6 +146,8 @@ def _nav_item(s: Section) -> str:
 
 
 def render_html(ds: Dataset, compare: Dataset | None, sections: list[Section], ctx: Context) -> str:
+    # A section with nothing to show and nothing skipped does not apply to this dataset.
+    sections = [s for s in sections if s.figures or s.html or s.skipped]
     """The whole page: header (card, provenance), notes, what was skipped, the sections."""
     name = ds.card.name or "dataset"
     parts = [

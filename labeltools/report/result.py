@@ -14,7 +14,7 @@ __all__ = ["INDEX_NAME", "N_SECTIONS", "ReportOptions", "ReportResult"]
 
 INDEX_NAME = "index.html"
 #: Sections of the report; ``write_report(progress=...)`` is called once after each.
-N_SECTIONS = 7
+N_SECTIONS = 8
 
 
 @dataclass(frozen=True)
