@@ -6,21 +6,46 @@ x resolution, with a source resolution matched so bilinear edges tile, then box-
 down, so every pixel gets its ink coverage; with distortion the undistorted render is
 remapped through the exact inverse of the radial model. Sensor effects follow: mild blur,
 a per-frame lighting gain (flicker) and Gaussian noise.
+
+Per frame only the robot's region is painted, over backgrounds built once.
+``OverheadRenderer.render`` gets there by cheaper steps (:class:`_FastPaint`, worker
+threads) that give byte for byte the frames of ``_render_reference``, the straightforward
+path kept beside it: ``tests/test_synth_render_speed.py`` holds them together and
+``benchmarks/bench_render.py`` times one against the other.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
 from labeltools._typing import FloatArray, UInt8Array
 from labeltools.arena import AnchorSpec, ArenaSpec, marker_corners
 from labeltools.errors import ParameterError
+from labeltools.synth.paint import (
+    _BASE_COLOR,
+    _NOSE_COLOR,
+    _PLATE_COLOR,
+    BLUR_SIGMA,
+    FLICKER,
+    INK_LEVEL,
+    NOISE_SIGMA,
+    PAPER_LEVEL,
+    _apply_h,
+    _FastPaint,
+    _homogeneous,
+    _MarkerSource,
+    _Paint,
+    _Rect,
+    _Scratch,
+    _src_to_plane,
+    _Undistort,
+    anchor_supersample,
+)
 from labeltools.synth.scene import (
-    QUIET_CELLS,
     ROBOT_NOSE,
     ROBOT_PLATE,
     SynthCamera,
@@ -28,6 +53,11 @@ from labeltools.synth.scene import (
     marker_pose,
     printed_side,
 )
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
+_World: TypeAlias = tuple[FloatArray, FloatArray, FloatArray, float, float, float]
 
 __all__ = [
     "BLUR_SIGMA",
@@ -39,222 +69,6 @@ __all__ = [
     "anchor_supersample",
 ]
 
-#: Grey levels of printed ink and paper before lighting gain and noise.
-INK_LEVEL = 28
-PAPER_LEVEL = 232
-#: Sensor effects of :class:`OverheadRenderer` by default: noise (grey levels), blur (px),
-#: and the relative amplitude of the lighting flicker.
-NOISE_SIGMA = 2.0
-BLUR_SIGMA = 0.6
-FLICKER = 0.03
-
-
-def anchor_supersample(supersample: int) -> int:
-    """Supersampling of the static anchors: ``supersample``, at least 8 (rendered once)."""
-    return max(supersample, 8)
-
-
-class _MarkerSource:
-    """A marker's cells (one pixel per cell, white quiet zone) and upsampled copies."""
-
-    def __init__(self, dictionary: str, marker_id: int) -> None:
-        import cv2
-
-        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
-        self.cells = float(int(d.markerSize) + 2)
-        """Cells across the black square (marker bits + border)."""
-        bits = cv2.aruco.generateImageMarker(d, marker_id, int(self.cells), borderBits=1)
-        grey = np.where(bits > 127, PAPER_LEVEL, INK_LEVEL).astype(np.uint8)
-        grey = np.pad(grey, QUIET_CELLS, constant_values=PAPER_LEVEL)
-        self.n = int(grey.shape[0])
-        """Source pixels (cells) across, quiet zone included."""
-        self._grey = grey
-        self._cache: dict[int, UInt8Array] = {}
-
-    def upsampled(self, k: int) -> UInt8Array:
-        """The marker (BGR) with ``k`` x ``k`` pixels per cell."""
-        if k not in self._cache:
-            up = np.repeat(np.repeat(self._grey, k, axis=0), k, axis=1)
-            self._cache[k] = np.ascontiguousarray(np.repeat(up[..., None], 3, axis=2))
-        return self._cache[k]
-
-
-def _src_to_plane(
-    x: float, y: float, yaw: float, *, size: float, cells: float, n_px: int
-) -> FloatArray:
-    """Affine map from marker-source pixel coordinates to world plane (x, y, 1).
-
-    Source pixel centres are integers; the black square spans source coordinates
-    [QUIET_CELLS - 0.5, QUIET_CELLS + cells - 0.5]; source rows run toward marker -y.
-    """
-    c = size / cells
-    mid = (n_px - 1) / 2.0
-    local = np.array([[c, 0.0, -c * mid], [0.0, -c, c * mid], [0.0, 0.0, 1.0]])
-    cs, sn = math.cos(yaw), math.sin(yaw)
-    world = np.array([[cs, -sn, x], [sn, cs, y], [0.0, 0.0, 1.0]])
-    return np.asarray(world @ local, dtype=np.float64)
-
-
-def _to_hi(x0: int, y0: int, s: int) -> FloatArray:
-    """Map low-resolution pixel coordinates to those of an ``s`` x supersampled ROI at (x0, y0)."""
-    return np.array([[s, 0.0, s * (0.5 - x0) - 0.5], [0.0, s, s * (0.5 - y0) - 0.5], [0, 0, 1.0]])
-
-
-def _apply_h(h: FloatArray, pts: FloatArray) -> FloatArray:
-    p = np.column_stack([pts, np.ones(len(pts))]) @ h.T
-    return np.asarray(p[:, :2] / p[:, 2:3], dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class _Rect:
-    x0: int
-    y0: int
-    x1: int
-    y1: int
-
-    def grow(self, m: int, w: int, h: int) -> _Rect:
-        return _Rect(
-            max(0, self.x0 - m), max(0, self.y0 - m), min(w, self.x1 + m), min(h, self.y1 + m)
-        )
-
-    @property
-    def empty(self) -> bool:
-        return self.x1 <= self.x0 or self.y1 <= self.y0
-
-    @classmethod
-    def around(cls, pts: FloatArray, w: int, h: int, margin: int = 2) -> _Rect:
-        return cls(
-            max(0, math.floor(float(pts[:, 0].min())) - margin),
-            max(0, math.floor(float(pts[:, 1].min())) - margin),
-            min(w, math.ceil(float(pts[:, 0].max())) + margin + 1),
-            min(h, math.ceil(float(pts[:, 1].max())) + margin + 1),
-        )
-
-
-def _fill(cv2: Any, img: UInt8Array, pts: FloatArray, color: tuple[int, int, int]) -> None:
-    cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], color, lineType=cv2.LINE_8, shift=4)
-
-
-class _Paint:
-    """Paint into ``rect`` of ``img`` at ``s`` x resolution, then box-filter it down.
-
-    Drawing calls take image coordinates; ``img[0, 0]`` is pixel ``origin`` of the image
-    (for painting into a crop).
-    """
-
-    def __init__(
-        self, img: UInt8Array, rect: _Rect, s: int, *, origin: tuple[int, int] = (0, 0)
-    ) -> None:
-        import cv2
-
-        self.img, self.rect, self.s = img, rect, s
-        roi = img[rect.y0 : rect.y1, rect.x0 : rect.x1]
-        # Exact pixel replication, so an untouched block averages back to itself.
-        self.hi: UInt8Array = np.asarray(
-            cv2.resize(roi, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST_EXACT),
-            dtype=np.uint8,
-        )
-        self.to_hi = _to_hi(rect.x0 + origin[0], rect.y0 + origin[1], s)
-
-    def polygon(
-        self, pts_px: FloatArray, color: tuple[int, int, int], *, hull: bool = False
-    ) -> None:
-        import cv2
-
-        p = _apply_h(self.to_hi, pts_px)
-        if hull:
-            p = cv2.convexHull(p.astype(np.float32)).reshape(-1, 2).astype(np.float64)
-        _fill(cv2, self.hi, p, color)
-
-    def marker(self, src: _MarkerSource, cell_to_px: FloatArray) -> None:
-        """Draw ``src`` mapped by ``cell_to_px`` (cell coordinates -> image pixels, 3x3).
-
-        The cells are upsampled so one source pixel is about one ROI pixel and warped
-        bilinearly: each cell edge becomes a one-pixel ramp centred exactly on the true
-        edge, and the ramps of neighbouring ROI pixels tile, so the box filter in
-        :meth:`done` gives each pixel its area coverage (no staircase bias along nearly
-        axis-aligned edges). The outer edge of the (uniformly white) quiet zone is a
-        supersampled polygon.
-        """
-        import cv2
-
-        n = src.n
-        m = self.to_hi @ cell_to_px
-        quad = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]])
-        corners = _apply_h(m, quad)
-        box = _Rect.around(corners, self.hi.shape[1], self.hi.shape[0], margin=2)
-        if box.empty:
-            return
-        side = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
-        k = max(1, round(side / n))
-        # source pixel (u, v) of the k-upsampled marker -> cell coordinates
-        up = np.array([[1 / k, 0.0, 0.5 / k - 0.5], [0.0, 1 / k, 0.5 / k - 0.5], [0, 0, 1.0]])
-        shift = np.array([[1.0, 0.0, -box.x0], [0.0, 1.0, -box.y0], [0.0, 0.0, 1.0]])
-        size = (box.x1 - box.x0, box.y1 - box.y0)
-        warped = cv2.warpPerspective(
-            src.upsampled(k),
-            shift @ m @ up,
-            size,
-            flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
-        )
-        mask = np.zeros((size[1], size[0]), dtype=np.uint8)
-        _fill(cv2, mask, corners - (box.x0, box.y0), (255, 255, 255))
-        sub = np.ascontiguousarray(self.hi[box.y0 : box.y1, box.x0 : box.x1])
-        cv2.copyTo(warped, mask, sub)
-        self.hi[box.y0 : box.y1, box.x0 : box.x1] = sub
-
-    def done(self) -> None:
-        import cv2
-
-        r = self.rect
-        self.img[r.y0 : r.y1, r.x0 : r.x1] = cv2.resize(
-            self.hi, (r.x1 - r.x0, r.y1 - r.y0), interpolation=cv2.INTER_AREA
-        )
-
-
-class _Undistort:
-    """Exact inverse of the radial model: output pixel -> undistorted canvas coordinates."""
-
-    def __init__(self, camera: SynthCamera) -> None:
-        k = camera.spec.camera_matrix
-        k1, k2 = camera.distortion
-        w, h = int(camera.spec.image_width or 0), int(camera.spec.image_height or 0)
-        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
-        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-        xd, yd = (u - cx) / fx, (v - cy) / fy
-        rd = np.hypot(xd, yd)
-        ru = rd.copy()
-        for _ in range(30):
-            r2 = ru * ru
-            g = ru * (1 + k1 * r2 + k2 * r2 * r2) - rd
-            ru -= g / (1 + 3 * k1 * r2 + 5 * k2 * r2 * r2)
-        r2 = ru * ru
-        slope = 1 + 3 * k1 * r2 + 5 * k2 * r2 * r2
-        resid = np.abs(ru * (1 + k1 * r2 + k2 * r2 * r2) - rd)
-        if np.any(slope <= 0.05) or float(resid.max()) > 1e-12:
-            raise ParameterError(f"distortion (k1={k1}, k2={k2}) is not invertible over the image")
-        scale = np.where(rd > 0, ru / np.where(rd > 0, rd, 1.0), 1.0)
-        ux, uy = fx * xd * scale + cx, fy * yd * scale + cy
-        ox = max(0, math.ceil(-float(ux.min()))) + 4
-        oy = max(0, math.ceil(-float(uy.min()))) + 4
-        self.size = (math.ceil(float(ux.max())) + ox + 5, math.ceil(float(uy.max())) + oy + 5)
-        self.camera_matrix = k.copy()
-        self.camera_matrix[0, 2] += ox
-        self.camera_matrix[1, 2] += oy
-        self.map_x = (ux + ox).astype(np.float32)
-        self.map_y = (uy + oy).astype(np.float32)
-        self._k, self._kc, self._d = k, self.camera_matrix, (k1, k2)
-
-    def distort_canvas_points(self, pts: FloatArray) -> FloatArray:
-        """Canvas (undistorted) pixel coordinates -> output (distorted) pixel coordinates."""
-        kc, k = self._kc, self._k
-        k1, k2 = self._d
-        xn, yn = (pts[:, 0] - kc[0, 2]) / kc[0, 0], (pts[:, 1] - kc[1, 2]) / kc[1, 1]
-        r2 = xn * xn + yn * yn
-        f = 1 + k1 * r2 + k2 * r2 * r2
-        return np.column_stack([k[0, 0] * xn * f + k[0, 2], k[1, 1] * yn * f + k[1, 2]])
-
 
 @dataclass(frozen=True)
 class _Background:
@@ -265,6 +79,39 @@ class _Background:
     blurred: UInt8Array
     work: UInt8Array
     """Scratch copy of ``canvas`` (restored after each frame)."""
+
+
+def _gain_and_noise(
+    img: UInt8Array, gain: float, noise: UInt8Array, *, out: UInt8Array | None = None
+) -> UInt8Array:
+    """``img * gain + noise - 64``, rounded and saturated: the sensor of every frame."""
+    import cv2
+
+    res = cv2.addWeighted(img, gain, noise, 1.0, -64.0, dst=out, dtype=cv2.CV_8U)
+    return np.asarray(res, dtype=np.uint8)
+
+
+@dataclass(frozen=True, eq=False)
+class _RobotShape:
+    """The robot in canvas pixels: its box, plate top, foot, nose and marker homography."""
+
+    rect: _Rect
+    top: FloatArray
+    bottom: FloatArray
+    nose: FloatArray
+    marker: FloatArray
+    """Marker source pixels -> canvas pixels (3x3)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Region:
+    """Pixels ``[y0:y1, x0:x1]`` of a frame before gain and noise (the robot's region)."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    pixels: UInt8Array
 
 
 class OverheadRenderer:
@@ -329,6 +176,11 @@ class OverheadRenderer:
             float(rng.uniform(0.3, 1.2)),
             float(rng.uniform(0, 2 * math.pi)),
         )
+        self._pool: Executor | None = None
+        self._pool_pid = 0
+        self._scratch = _Scratch()
+        self._robot_plane = camera.plane_homography(arena.robot.height, kc)
+        self._last_region: tuple[tuple[bool, float, float, float], _Region | None] | None = None
 
     # -- static parts
 
@@ -466,9 +318,8 @@ class OverheadRenderer:
 
     # -- per frame
 
-    def _robot_world(
-        self, x: float, y: float, yaw: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray, float, float, float]:
+    def _robot_world(self, x: float, y: float, yaw: float) -> _World:
+        """Plate top and foot outlines, nose (world x, y) and the marker pose."""
         c, s = math.cos(yaw), math.sin(yaw)
         rot = np.array([[c, -s], [s, c]])
         plate = ROBOT_PLATE @ rot.T + (x, y)
@@ -482,9 +333,9 @@ class OverheadRenderer:
         top = self._project_canvas(np.column_stack([plate, np.full(len(plate), z)]))
         bottom = self._project_canvas(np.column_stack([foot, np.zeros(len(foot))]))
         if z > 0:
-            paint.polygon(np.vstack([top, bottom]), (46, 48, 54), hull=True)
-        paint.polygon(top, (150, 92, 38))
-        paint.polygon(self._project_canvas(np.column_stack([nose, np.full(3, z)])), (40, 200, 235))
+            paint.polygon(np.vstack([top, bottom]), _BASE_COLOR, hull=True)
+        paint.polygon(top, _PLATE_COLOR)
+        paint.polygon(self._project_canvas(np.column_stack([nose, np.full(3, z)])), _NOSE_COLOR)
         self._paint_marker(
             paint.img,
             self._robot_src,
@@ -494,6 +345,35 @@ class OverheadRenderer:
             s=paint.s,
             paint=paint,
         )
+
+    def _robot_shape(self, x: float, y: float, yaw: float) -> _RobotShape:
+        """What :meth:`_robot_rect` and :meth:`_paint_robot` compute, with less overhead.
+
+        The same products of the same matrices, so the same numbers.
+        """
+        z = self.arena.robot.height
+        plate, foot, nose, mx, my, m_yaw = self._robot_world(x, y, yaw)
+        top_h, bottom_h = _homogeneous(plate, z), _homogeneous(foot, 0.0)
+        proj_t = self._proj.T
+        both = np.vstack([top_h, bottom_h]) @ proj_t
+        top, bottom, tip = top_h @ proj_t, bottom_h @ proj_t, _homogeneous(nose, z) @ proj_t
+        src = self._robot_src
+        a = _src_to_plane(mx, my, m_yaw, size=self.arena.robot.size, cells=src.cells, n_px=src.n)
+        return _RobotShape(
+            rect=_Rect.around_fast(both[:, :2] / both[:, 2:3], *self._csize, margin=2),
+            top=top[:, :2] / top[:, 2:3],
+            bottom=bottom[:, :2] / bottom[:, 2:3],
+            nose=tip[:, :2] / tip[:, 2:3],
+            marker=self._robot_plane @ a,
+        )
+
+    def _paint_robot_fast(self, paint: _FastPaint, shape: _RobotShape) -> None:
+        """:meth:`_paint_robot` from a :meth:`_robot_shape`."""
+        if self.arena.robot.height > 0:
+            paint.polygon(np.vstack([shape.top, shape.bottom]), _BASE_COLOR, hull=True)
+        paint.polygon(shape.top, _PLATE_COLOR)
+        paint.polygon(shape.nose, _NOSE_COLOR)
+        paint.marker(self._robot_src, shape.marker)
 
     def _robot_rect(self, x: float, y: float, yaw: float) -> _Rect:
         z = self.arena.robot.height
@@ -520,6 +400,143 @@ class OverheadRenderer:
 
         ``rng`` draws this frame's sensor noise and flicker; ``time_s`` drives the slow part
         of the flicker; ``occluded`` covers ``occluded_anchor`` with a grey patch.
+
+        The frame is byte for byte that of :meth:`_render_reference` (the straightforward
+        path, kept as the oracle of the differential tests and the baseline of
+        ``benchmarks/bench_render.py``). It gets there with cheaper steps
+        (:class:`_FastPaint`), the robot's region reused while the robot stands still, and
+        two worker threads (OpenCV releases the GIL): one applies gain and noise to the
+        background while the robot is painted, one warps its marker.
+        """
+        from concurrent import futures
+
+        key = occluded and self.occluded_anchor is not None
+        bg = self._bg[key]
+        # No drawing below uses rng, so drawing first gives the reference's numbers.
+        gain, noise = self._sensor(rng, time_s)
+        pool = self._workers()
+        whole = pool.submit(_gain_and_noise, bg.blurred, gain, noise)
+        try:
+            region = self._robot_region(key, x, y, yaw, pool)
+        finally:
+            futures.wait([whole])
+        out = whole.result()
+        if region is not None:
+            # Gain and noise are per pixel (and OpenCV's vector and scalar paths agree), so
+            # the robot's region can be redone on its own over the background's result.
+            where = np.s_[region.y0 : region.y1, region.x0 : region.x1]
+            _gain_and_noise(region.pixels, gain, noise[where], out=out[where])
+        return out
+
+    def _workers(self) -> Executor:
+        """Two worker threads, started on first use (again in a forked child, which does
+        not inherit the parent's threads)."""
+        import os
+        from concurrent.futures import ThreadPoolExecutor
+
+        if self._pool is None or self._pool_pid != os.getpid():
+            self._pool = ThreadPoolExecutor(2, thread_name_prefix="labeltools-render")
+            self._pool_pid = os.getpid()
+        return self._pool
+
+    def _sensor(self, rng: np.random.Generator, time_s: float) -> tuple[float, UInt8Array]:
+        """This frame's lighting gain and noise window (+64), drawn as the reference does."""
+        amp, freq, phase = self._flicker
+        gain = (
+            1.0
+            + amp * math.sin(2 * math.pi * freq * time_s + phase)
+            + float(rng.normal(0.0, amp / 3))
+        )
+        bank = int(rng.integers(len(self._noise)))
+        dx, dy = (int(v) for v in rng.integers(0, self._noise_pad + 1, 2))
+        return gain, self._noise[bank, dy : dy + self.height, dx : dx + self.width]
+
+    def _robot_region(
+        self, key: bool, x: float, y: float, yaw: float, pool: Executor | None
+    ) -> _Region | None:
+        """The blurred robot region of the frame (before gain and noise), or None if none.
+
+        The last one is kept: a robot standing still (about a tenth of a session's frames)
+        costs no painting.
+        """
+        pose = (key, x, y, yaw)
+        if self._last_region is not None and self._last_region[0] == pose:
+            return self._last_region[1]
+        region = self._paint_robot_region(self._bg[key], x, y, yaw, pool)
+        self._last_region = (pose, region)
+        return region
+
+    def _paint_robot_region(
+        self, bg: _Background, x: float, y: float, yaw: float, pool: Executor | None
+    ) -> _Region | None:
+        """The robot part of :meth:`_render_reference`, through :class:`_FastPaint`."""
+        import cv2
+
+        w, h, r = self.width, self.height, self._blur_r
+        shape = self._robot_shape(x, y, yaw)
+        crect = shape.rect
+        if crect.empty:
+            return None
+        if self._undist is None:
+            e = crect.grow(2 * r, w, h)
+            sharp = bg.sharp[e.y0 : e.y1, e.x0 : e.x1].copy()
+            whole = _Rect(0, 0, e.x1 - e.x0, e.y1 - e.y0)
+            paint = _FastPaint(
+                sharp,
+                whole,
+                self.supersample,
+                origin=(e.x0, e.y0),
+                pool=pool,
+                scratch=self._scratch,
+            )
+            self._paint_robot_fast(paint, shape)
+            paint.done()
+        else:
+            try:
+                paint = _FastPaint(
+                    bg.work, crect, self.supersample, pool=pool, scratch=self._scratch
+                )
+                self._paint_robot_fast(paint, shape)
+                paint.done()
+                e = self._distorted_rect(crect).grow(2 * r, w, h)
+                sharp = np.asarray(
+                    cv2.remap(
+                        bg.work,
+                        self._undist.map_x[e.y0 : e.y1, e.x0 : e.x1],
+                        self._undist.map_y[e.y0 : e.y1, e.x0 : e.x1],
+                        cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE,
+                    ),
+                    dtype=np.uint8,
+                )
+            finally:
+                bg.work[crect.y0 : crect.y1, crect.x0 : crect.x1] = bg.canvas[
+                    crect.y0 : crect.y1, crect.x0 : crect.x1
+                ]
+        if e.empty:
+            return None
+        blurred = self._blur(sharp)
+        ix0 = e.x0 + (r if e.x0 > 0 else 0)
+        iy0 = e.y0 + (r if e.y0 > 0 else 0)
+        ix1 = e.x1 - (r if e.x1 < w else 0)
+        iy1 = e.y1 - (r if e.y1 < h else 0)
+        pixels = blurred[iy0 - e.y0 : iy1 - e.y0, ix0 - e.x0 : ix1 - e.x0]
+        return _Region(ix0, iy0, ix1, iy1, pixels)
+
+    def _render_reference(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        *,
+        rng: np.random.Generator,
+        time_s: float = 0.0,
+        occluded: bool = False,
+    ) -> UInt8Array:
+        """:meth:`render` the straightforward way: the specification of its bytes.
+
+        Slow (every step at full cost, the whole frame copied); the differential tests
+        and ``benchmarks/bench_render.py`` compare :meth:`render` with it.
         """
         import cv2
 

@@ -1,0 +1,129 @@
+"""Overhead renderer: ``OverheadRenderer.render`` against its reference path, same session.
+
+The session is the one ``render_session`` (and ``labeltools simulate``) renders for
+``--seconds`` at 30 fps (default 120 s, 3600 frames, 1280x720, seed 0, occlusion on):
+same poses, timestamps, occlusion window and frame random numbers. Two renderers are
+built from the same seed; frame by frame, one draws with ``_render_reference`` (the
+straightforward path, the baseline) and the other with ``render``, alternating which goes
+first so load from other processes hits both alike. Every pair of frames must be equal
+byte for byte. Printed: wall-clock and CPU seconds (all threads) of each path over the
+session, and their ratio.
+
+``--session`` also times the whole ``render_session`` (frames, mp4v encoding, truth,
+onboard images) with each path, ``--repeat`` times in the order reference, render, render,
+reference, ... and prints best against best: encoding is a fixed cost the renderer does
+not touch, so this ratio is smaller.
+
+Run: ``.venv/bin/python benchmarks/bench_render.py [--seconds S] [--distort] [--session]
+[--repeat N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from labeltools.synth import SessionSpec, render_session
+from labeltools.synth.renderer import OverheadRenderer
+from labeltools.synth.session import _timeline
+
+
+def renderers(spec: SessionSpec) -> tuple[OverheadRenderer, OverheadRenderer]:
+    """Two identical renderers of ``spec``'s session (as ``render_session`` builds it)."""
+    arena = spec.arena()
+    camera = spec.camera(arena)
+    out = []
+    for _ in range(2):
+        r_scene = np.random.default_rng(spec.seed).spawn(5)[0]
+        out.append(
+            OverheadRenderer(
+                arena,
+                camera,
+                rng=r_scene,
+                supersample=spec.supersample,
+                occluded_anchor=spec.occluded_anchor if spec.occlude else None,
+            )
+        )
+    return out[0], out[1]
+
+
+def compare(spec: SessionSpec) -> tuple[list[float], list[float], int]:
+    """Seconds (wall, CPU) of the reference and the fast path, and mismatching frames."""
+    ref, fast = renderers(spec)
+    arena, camera = ref.arena, ref.camera
+    _, r_traj, r_time, r_frames, _ = np.random.default_rng(spec.seed).spawn(5)
+    tl = _timeline(spec, arena, camera, r_time=r_time, r_traj=r_traj)
+    state = r_frames.bit_generator.state
+    rngs = [np.random.default_rng(), np.random.default_rng()]
+    for g in rngs:
+        g.bit_generator.state = state
+    paths = [ref._render_reference, fast.render]
+    wall, cpu = [0.0, 0.0], [0.0, 0.0]
+    bad = 0
+    for i in range(spec.n_frames):
+        x, y, yaw = (float(v) for v in tl.poses[i])
+        time_s, occluded = (int(tl.times[i]) - tl.t0) * 1e-9, bool(tl.occluded[i])
+        frames = [np.empty(0, np.uint8), np.empty(0, np.uint8)]
+        for j in (0, 1) if i % 2 == 0 else (1, 0):
+            t0, c0 = time.perf_counter(), time.process_time()
+            frames[j] = paths[j](x, y, yaw, rng=rngs[j], time_s=time_s, occluded=occluded)
+            wall[j] += time.perf_counter() - t0
+            cpu[j] += time.process_time() - c0
+        bad += not np.array_equal(frames[0], frames[1])
+    return wall, cpu, bad
+
+
+def session_seconds(spec: SessionSpec, *, reference: bool) -> float:
+    """Wall-clock seconds of ``render_session(spec)`` with the fast or the reference path."""
+    saved = OverheadRenderer.render
+    if reference:
+        OverheadRenderer.render = OverheadRenderer._render_reference  # type: ignore[method-assign]
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench_render.") as tmp:
+            t0 = time.perf_counter()
+            render_session(Path(tmp) / "s", spec)
+            return time.perf_counter() - t0
+    finally:
+        OverheadRenderer.render = saved  # type: ignore[method-assign]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=120.0, help="session length (default 120)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--distort", action="store_true", help="render with radial distortion")
+    ap.add_argument("--session", action="store_true", help="also time render_session")
+    ap.add_argument("--repeat", type=int, default=1, help="render_session runs per path")
+    args = ap.parse_args(argv)
+    spec = SessionSpec(seed=args.seed, n_frames=round(args.seconds * 30), distort=args.distort)
+    print(
+        f"session: {args.seconds:g} s, {spec.n_frames} frames {spec.width}x{spec.height}, "
+        f"seed {spec.seed}, distort {spec.distort}"
+    )
+    wall, cpu, bad = compare(spec)
+    for name, w, c in zip(("reference", "render"), wall, cpu, strict=True):
+        print(
+            f"{name:10s} {w:7.1f} s wall {c:7.1f} s CPU   {1e3 * w / spec.n_frames:6.2f} ms/frame"
+        )
+    print(f"ratio      {wall[0] / wall[1]:5.2f}x wall {cpu[0] / cpu[1]:5.2f}x CPU")
+    print(f"identical  {spec.n_frames - bad} of {spec.n_frames} frames")
+    if args.session:
+        runs: dict[bool, list[float]] = {True: [], False: []}
+        for i in range(args.repeat):
+            for reference in (True, False) if i % 2 == 0 else (False, True):
+                runs[reference].append(session_seconds(spec, reference=reference))
+        base, new = min(runs[True]), min(runs[False])
+        print(
+            f"render_session: reference {base:.1f} s, render {new:.1f} s (best of "
+            f"{args.repeat}), {base / new:.2f}x"
+        )
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
