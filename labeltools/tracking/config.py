@@ -14,6 +14,9 @@ __all__ = ["TrackConfig", "TrackReport"]
 
 #: Default of ``calib_max_frames``, raised to ``calib_frames`` when that is longer.
 _CALIB_MAX_FRAMES = 600
+#: Most frames decoded ahead: a few are enough to keep the decoder busy; each costs a frame
+#: of memory (6 MB at 1080p BGR).
+_MAX_PREFETCH = 64
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,11 @@ class TrackConfig:
     """Warn when the anchors drift this far from where the fitted camera puts them."""
     edge_refine: bool = True
     """Refine marker corners by fitting their sides (see :mod:`labeltools.tracking.aruco`)."""
+    prefetch: int = 3
+    """Frames decoded ahead in a background thread, so that decoding the next frames
+    overlaps the detection in this one (OpenCV releases the GIL in both); memory is
+    bounded by this many frames. 0 decodes in the calling thread (the serial path, with
+    the same poses)."""
 
     def __post_init__(self) -> None:
         if self.calib_max_frames is None:
@@ -60,13 +68,14 @@ class TrackConfig:
             "calib_frames": self.calib_frames >= 1,
             "calib_max_frames": self.calib_limit >= self.calib_frames,
             "roi_margin": 0 <= self.roi_margin < math.inf,
+            "prefetch": type(self.prefetch) is int and 0 <= self.prefetch <= _MAX_PREFETCH,
         }
         # Comparisons with NaN are false, so NaN fails every check above.
         bad = [f"{k}={getattr(self, k)!r}" for k, ok in checks.items() if not ok]
         if bad:
             raise ParameterError(
                 f"invalid TrackConfig value(s): {', '.join(bad)} (finite numbers; gaps "
-                f"0..{MAX_MS:g} ms, limits > 0)"
+                f"0..{MAX_MS:g} ms, limits > 0, prefetch an integer 0..{_MAX_PREFETCH})"
             )
 
     @property

@@ -550,7 +550,9 @@ def track_video(
         camera: a :class:`~labeltools.arena.CameraSpec` or camera file; without it the
             focal length is estimated from the anchors (no lens distortion).
         times: per-frame timestamps (ns), or a CSV ``frame,timestamp_ns``.
-        config: tuning; see :class:`~labeltools.tracking.TrackConfig`.
+        config: tuning; see :class:`~labeltools.tracking.TrackConfig`. Its ``prefetch``
+            frames are decoded ahead in a thread while this one detects markers (0:
+            serially); the results are the same either way.
         progress: called with the number of frames processed since its last call.
 
     Returns:
@@ -574,7 +576,9 @@ def track_video(
         times = read_times_csv(times)
     src = str(video)
     tracker = _Tracker(arena_s, camera_s, cfg, src)
-    stream = iter_frames(video, times=times, times_source=times_source, grey=True)
+    stream = iter_frames(
+        video, times=times, times_source=times_source, prefetch=cfg.prefetch, grey=True
+    )
     _track_frames(tracker, stream, progress)
     geom = tracker.finish()
     size = tracker.image_size
