@@ -4,7 +4,7 @@
 region kept while it stands still, row-only upsampling, a one-channel marker warp with a
 constant border, supersampling only where the robot is drawn, gain and noise on worker
 threads). These tests hold every step, and whole frames, to the reference's bytes. Speed
-is measured by ``benchmarks/bench_render.py``, never asserted here.
+is measured by ``benchmarks/bench_synth.py``, never asserted here.
 """
 
 from __future__ import annotations

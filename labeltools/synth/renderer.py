@@ -11,7 +11,7 @@ Per frame only the robot's region is painted, over backgrounds built once.
 ``OverheadRenderer.render`` gets there by cheaper steps (:class:`_FastPaint`, worker
 threads) that give byte for byte the frames of ``_render_reference``, the straightforward
 path kept beside it: ``tests/test_synth_render_speed.py`` holds them together and
-``benchmarks/bench_render.py`` times one against the other.
+``benchmarks/bench_synth.py`` times one against the other.
 """
 
 from __future__ import annotations
@@ -403,7 +403,7 @@ class OverheadRenderer:
 
         The frame is byte for byte that of :meth:`_render_reference` (the straightforward
         path, kept as the oracle of the differential tests and the baseline of
-        ``benchmarks/bench_render.py``). It gets there with cheaper steps
+        ``benchmarks/bench_synth.py``). It gets there with cheaper steps
         (:class:`_FastPaint`), the robot's region reused while the robot stands still, and
         two worker threads (OpenCV releases the GIL): one applies gain and noise to the
         background while the robot is painted, one warps its marker.
@@ -536,7 +536,7 @@ class OverheadRenderer:
         """:meth:`render` the straightforward way: the specification of its bytes.
 
         Slow (every step at full cost, the whole frame copied); the differential tests
-        and ``benchmarks/bench_render.py`` compare :meth:`render` with it.
+        and ``benchmarks/bench_synth.py`` compare :meth:`render` with it.
         """
         import cv2
 

@@ -14,7 +14,7 @@ onboard images) with each path, ``--repeat`` times in the order reference, rende
 reference, ... and prints best against best: encoding is a fixed cost the renderer does
 not touch, so this ratio is smaller.
 
-Run: ``.venv/bin/python benchmarks/bench_render.py [--seconds S] [--distort] [--session]
+Run: ``.venv/bin/python benchmarks/bench_synth.py [--seconds S] [--distort] [--session]
 [--repeat N]``
 """
 
@@ -84,7 +84,7 @@ def session_seconds(spec: SessionSpec, *, reference: bool) -> float:
     if reference:
         OverheadRenderer.render = OverheadRenderer._render_reference  # type: ignore[method-assign]
     try:
-        with tempfile.TemporaryDirectory(prefix="bench_render.") as tmp:
+        with tempfile.TemporaryDirectory(prefix="bench_synth.") as tmp:
             t0 = time.perf_counter()
             render_session(Path(tmp) / "s", spec)
             return time.perf_counter() - t0
