@@ -19,11 +19,13 @@ import shutil
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from labeltools._io import atomic_dir, atomic_file, claim_output
@@ -38,6 +40,12 @@ from labeltools.card import (
     read_card,
 )
 from labeltools.errors import InputError, SchemaError
+from labeltools.frames_arrow import (
+    Background,
+    card_counts,
+    check_image_paths,
+    is_inside,
+)
 from labeltools.schema import check_version, validate
 
 if TYPE_CHECKING:
@@ -51,9 +59,11 @@ __all__ = [
     "SPLIT_NAMES",
     "Card",
     "Dataset",
+    "DatasetSource",
     "DatasetWriter",
     "Step",
     "deriving",
+    "deriving_source",
     "fingerprint",
     "open_writer",
     "read_dataset",
@@ -62,6 +72,7 @@ __all__ = [
     "value_counts",
     "write_dataset",
     "write_derived",
+    "write_derived_table",
     "write_table",
 ]
 
@@ -115,6 +126,11 @@ def _write_parquet(table: pa.Table, path: Path, *, metadata: Mapping[str, str] |
 
 def read_table(path: PathLike, *, kind: TableKind) -> pd.DataFrame:
     """Read and validate a ``kind`` Parquet table written by labeltools."""
+    return _to_pandas(_read_arrow(path, kind=kind))
+
+
+def _read_arrow(path: PathLike, *, kind: TableKind) -> pa.Table:
+    """:func:`read_table` before the pandas conversion: the validated Arrow table."""
     p = Path(path)
     if not p.exists():
         raise InputError(f"{p} does not exist")
@@ -127,7 +143,7 @@ def read_table(path: PathLike, *, kind: TableKind) -> pd.DataFrame:
     if kind_meta is not None and kind_meta.decode() != kind:
         raise SchemaError(f"{p} is a {kind_meta.decode()} table, expected a {kind} table")
     report = validate(table, kind, source=p)
-    return _to_pandas(report.table)
+    return report.table
 
 
 def _to_pandas(table: pa.Table) -> pd.DataFrame:
@@ -332,20 +348,6 @@ def _hashable(v: Any) -> bool:
     return True
 
 
-def _is_inside(rel: str) -> bool:
-    """True if the relative path ``rel`` stays inside the folder it is relative to."""
-    parts = PurePosixPath(rel.replace("\\", "/")).parts
-    depth = 0
-    for part in parts:
-        if part == "..":
-            depth -= 1
-            if depth < 0:
-                return False
-        elif part not in ("", "."):
-            depth += 1
-    return bool(parts) and not PurePosixPath(rel).is_absolute()
-
-
 def _resolve_image(root: Path | None, rel: str) -> Path:
     p = Path(rel)
     if p.is_absolute() or root is None:
@@ -377,6 +379,16 @@ def read_dataset(path: PathLike) -> Dataset:
         InputError: the directory or one of its files is missing or unreadable.
         SchemaError: frames.parquet does not match the schema or its version.
     """
+    src = _open_dataset(path)
+    return Dataset(frames=_to_pandas(src.table), card=src.card, root=src.root)
+
+
+def _open_dataset(path: PathLike, *, with_fingerprint: bool = False) -> DatasetSource:
+    """:func:`read_dataset` with the frames kept as the validated Arrow table.
+
+    ``with_fingerprint``: also :func:`fingerprint` the dataset, in a thread while the
+    table is read and checked (hashing releases the GIL), for the step's provenance.
+    """
     root = Path(path)
     if not root.exists():
         raise InputError(f"dataset {root} does not exist")
@@ -392,32 +404,14 @@ def read_dataset(path: PathLike) -> Dataset:
         raise InputError(f"{root} is not a labeltools dataset: {FRAMES_NAME} is missing")
     if not card_path.is_file():
         raise InputError(f"{root} is not a labeltools dataset: {CARD_NAME} is missing")
-    frames = read_table(frames_path, kind="frames")
+    fp = Background(fingerprint, root.resolve()) if with_fingerprint else None
+    table = _read_arrow(frames_path, kind="frames")
     card = read_card(card_path)
-    _check_image_paths(frames, frames_path)
+    check_image_paths(table, frames_path)
     for name in SIDECARS:
         if (root / name).exists():
             check_sidecar(root / name)
-    return Dataset(frames=frames, card=card, root=root.resolve())
-
-
-def _check_image_paths(frames: pd.DataFrame, frames_path: Path) -> None:
-    """Refuse relative image paths that climb out of the dataset root (``../``)."""
-    paths = frames["image_path"].astype(str)
-    suspect = np.flatnonzero(
-        paths.str.contains("..", regex=False).to_numpy(dtype=bool)
-        | paths.str.contains("\\", regex=False).to_numpy(dtype=bool)
-    )
-    for i in suspect.tolist():
-        rel = str(paths.iat[i])
-        if PurePosixPath(rel).is_absolute():
-            continue
-        if not _is_inside(rel):
-            raise SchemaError(
-                f"{frames_path}: row {i} (frame {frames['frame_id'].iat[i]}) has image_path "
-                f"{rel!r}, which climbs out of the dataset folder; image paths are relative "
-                "to the dataset root without '..' (or absolute for imported trees)"
-            )
+    return DatasetSource(table=table, card=card, root=root.resolve(), _fingerprint=fp)
 
 
 class DatasetWriter:
@@ -445,7 +439,7 @@ class DatasetWriter:
 
     def _image_dst(self, name: str) -> Path:
         # INVARIANT: a writer never writes outside its temporary output folder.
-        if not _is_inside(name):
+        if not is_inside(name):
             raise InputError(
                 f"image name {name!r} climbs out of the dataset's images/ folder; "
                 "image names must be relative paths without '..'"
@@ -492,7 +486,11 @@ class DatasetWriter:
                 "the parameters that drop frames"
             )
         report = validate(frames, "frames")
-        undocumented = [c for c in report.extra_columns if c not in card.columns]
+        self._write(report.table, report.extra_columns, card)
+
+    def _write(self, table: pa.Table, extra_columns: Sequence[str], card: Card) -> None:
+        """Write a validated frames ``table`` and the card."""
+        undocumented = [c for c in extra_columns if c not in card.columns]
         if undocumented:
             card = dataclasses.replace(
                 card,
@@ -500,12 +498,13 @@ class DatasetWriter:
             )
         prov = json.dumps([s.to_json() for s in card.provenance], sort_keys=True, default=str)
         _write_parquet(
-            report.table,
+            table,
             self.tmp / FRAMES_NAME,
             metadata={_PROVENANCE_KEY.decode(): prov, "labeltools.units": card.units},
         )
-        df = _to_pandas(report.table)
-        card_json = card.to_json(df)
+        # The counts Card.to_json(frames) adds, taken from Arrow (no pandas copy).
+        card_json = card.to_json()
+        card_json["counts"] = card_counts(table)
         card_json["written_utc"] = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
         (self.tmp / CARD_NAME).write_text(
             json.dumps(card_json, indent=2, default=_json_default) + "\n", encoding="utf-8"
@@ -625,25 +624,211 @@ def write_derived(
     inputs = [src.root] if src.root is not None else []
     with open_writer(out, overwrite=overwrite, inputs=inputs) as w:
         if src.root is not None:
-            prefix = IMAGES_DIR + "/"
-            rels: Sequence[str] = [
-                p for p in frames["image_path"].astype(str) if p.startswith(prefix)
-            ]
-            # Frames may share an image (e.g. one image labelled twice): link it once.
-            unique = list(dict.fromkeys(rels))
-            for i, rel in enumerate(unique, 1):
-                try:
-                    w.link_image(src.root / rel, rel[len(prefix) :])
-                except FileNotFoundError:
-                    raise InputError(_missing_image(src, frames, rel)) from None
-                if progress is not None and (i % 1000 == 0 or i == len(unique)):
-                    progress(i % 1000 or 1000)  # click's bar takes increments
-        # Sidecars describe columns that travel with the frames (zones.json for `zone`).
-        if src.root is not None:
-            for name in SIDECARS:
-                if (src.root / name).is_file() and name not in (extra_files or {}):
-                    shutil.copy2(src.root / name, w.tmp / name)
-        for name, data in (extra_files or {}).items():
-            (w.tmp / name).write_bytes(data)
+            root = src.root
+            paths = pa.array(frames["image_path"].astype(str), type=pa.string())
+            _link_images(
+                w,
+                root,
+                paths,
+                lambda rel: _missing_image(src, frames, rel),
+                progress,
+            )
+            _carry_files(w, root, extra_files)
+        else:
+            _carry_files(w, None, extra_files)
         w.finish(frames, card)
     return out
+
+
+def _carry_files(
+    w: DatasetWriter, root: Path | None, extra_files: Mapping[str, bytes] | None
+) -> None:
+    # Sidecars describe columns that travel with the frames (zones.json for `zone`).
+    if root is not None:
+        for name in SIDECARS:
+            if (root / name).is_file() and name not in (extra_files or {}):
+                shutil.copy2(root / name, w.tmp / name)
+    for name, data in (extra_files or {}).items():
+        (w.tmp / name).write_bytes(data)
+
+
+def _link_images(
+    w: DatasetWriter,
+    root: Path,
+    paths: pa.Array | pa.ChunkedArray,
+    missing: Callable[[str], str],
+    progress: Callable[[int], None] | None,
+) -> None:
+    """Hard-link (or copy) every image under ``root/images/`` that ``paths`` name, once."""
+    prefix = IMAGES_DIR + "/"
+    # Frames may share an image (e.g. one image labelled twice): link it once. unique()
+    # keeps the order of first appearance.
+    rels: list[str] = pc.unique(paths.filter(pc.starts_with(paths, prefix))).to_pylist()
+    if not rels:
+        return
+    names = [rel[len(prefix) :] for rel in rels]
+    for name in names:
+        # Only these can climb out of images/; _image_dst holds the message.
+        if ".." in name or "\\" in name or not name.strip("./") or name[0] == "/":
+            w._image_dst(name)
+    dst_root = os.fspath(w.tmp / IMAGES_DIR)
+    for d in sorted({os.path.dirname(name) for name in names}):
+        w._ensure_dir(Path(dst_root, d) if d else Path(dst_root))
+    src_root = os.fspath(root)
+    link = os.link
+    n = len(rels)
+    for i, (rel, name) in enumerate(zip(rels, names, strict=True), 1):
+        s, d = f"{src_root}/{rel}", f"{dst_root}/{name}"
+        try:
+            try:
+                link(s, d)
+                w.linked += 1
+            except FileNotFoundError:
+                raise
+            except OSError:  # another filesystem, or no hard links: copy
+                shutil.copy2(s, d)
+                w.copied += 1
+        except FileNotFoundError:
+            raise InputError(missing(rel)) from None
+        if progress is not None and (i % 1000 == 0 or i == n):
+            progress(i % 1000 or 1000)  # click's bar takes increments
+
+
+# ----------------------------------------------------------------------------- Arrow steps
+
+
+@dataclass(frozen=True)
+class DatasetSource:
+    """A dataset read for a step, its frames still the validated Arrow table.
+
+    Steps that only need a few columns for their kernel (thin, split) read those into
+    pandas and write the output from Arrow, instead of converting every column twice.
+    """
+
+    table: pa.Table
+    card: Card
+    root: Path
+    _fingerprint: Background | None = None
+
+    @property
+    def units(self) -> Units:
+        return self.card.units
+
+    def fingerprint(self) -> str:
+        """:func:`fingerprint` of the dataset folder (computed while it was read)."""
+        if self._fingerprint is None:
+            return fingerprint(self.root)
+        return self._fingerprint.result()
+
+    def frames(self, columns: Sequence[str] | None = None) -> pd.DataFrame:
+        """The frames as :func:`read_dataset` gives them; only ``columns`` when given."""
+        t = self.table
+        if columns is not None:
+            want = set(columns)
+            t = t.select([c for c in t.column_names if c in want])
+        return _to_pandas(t)
+
+
+@contextlib.contextmanager
+def deriving_source(
+    dataset: PathLike | Dataset, output: PathLike, *, overwrite: bool = False
+) -> Iterator[Dataset | DatasetSource]:
+    """:func:`deriving`, yielding a :class:`DatasetSource` when ``dataset`` is a folder."""
+    if isinstance(dataset, Dataset):
+        with deriving(dataset, output, overwrite=overwrite) as ds:
+            yield ds
+        return
+    with claim_output(output, overwrite=overwrite, inputs=[Path(dataset)], kind="dataset"):
+        yield _open_dataset(dataset, with_fingerprint=True)
+
+
+def _derived_table(
+    table: pa.Table, keep: npt.NDArray[np.bool_], replace: Mapping[str, pa.Array]
+) -> pa.Table:
+    """Rows ``keep`` of a validated frames table, with the ``replace`` columns set.
+
+    Equal, column by column and chunk by chunk, to what the pandas path gives
+    (``_to_pandas``, row mask, column assignment, ``validate``), so frames.parquet keeps
+    its bytes: one chunk per column, dictionaries unified, NaN (not null) in float columns
+    (pandas holds a missing float as NaN). Extra columns take the pandas path itself,
+    since their types may change in it.
+    """
+    from labeltools.schema import FRAMES, _to_table
+
+    keep = np.asarray(keep, dtype=bool)
+    mask = None if keep.all() else pa.array(keep)
+    names = table.column_names
+    extras = [n for n in names if FRAMES.get(n) is None and n not in replace]
+    pd_extras = None
+    if extras:
+        df = _to_pandas(table.select(extras))
+        pd_extras = _to_table(df[np.asarray(keep, dtype=bool)].reset_index(drop=True))
+    arrays: list[pa.ChunkedArray] = []
+    for name in names:
+        if name in replace:
+            arrays.append(pa.chunked_array([replace[name]]))
+            continue
+        if name in extras:
+            assert pd_extras is not None
+            arrays.append(pd_extras.column(name))
+            continue
+        # One column at a time, so at most one column is copied twice at once.
+        col = table.column(name)
+        if pa.types.is_dictionary(col.type):
+            col = pa.table({name: col}).unify_dictionaries().column(0)
+        if mask is not None:
+            col = col.filter(mask)
+        if pa.types.is_floating(col.type) and col.null_count:
+            col = pc.fill_null(col, float("nan"))
+        arr = col.combine_chunks() if col.num_chunks else pa.array([], type=col.type)
+        if pa.types.is_dictionary(arr.type) and len(arr.dictionary) == 0:
+            arr = pa.nulls(len(arr), arr.type)  # pandas: an empty categorical
+        arrays.append(pa.chunked_array([arr], type=arr.type))
+    for name, arr in replace.items():  # a column the table lacks goes last, as in pandas
+        if name not in names:
+            arrays.append(pa.chunked_array([arr]))
+            names = [*names, name]
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def write_derived_table(
+    src: DatasetSource,
+    keep: npt.NDArray[np.bool_],
+    path: PathLike,
+    *,
+    step: Step,
+    replace: Mapping[str, pa.Array] | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """:func:`write_derived` for a :class:`DatasetSource`: rows ``keep``, ``replace`` columns set.
+
+    Gives the same dataset (frames.parquet bytes included) as ``write_derived`` of the
+    same rows as a DataFrame.
+    """
+    out = Path(path)
+    card = src.card.with_step(step)
+    table = _derived_table(src.table, keep, replace or {})
+    with open_writer(out, overwrite=overwrite, inputs=[src.root]) as w:
+        _link_images(
+            w,
+            src.root,
+            table.column("image_path"),
+            lambda rel: _missing_image_arrow(src, table, rel),
+            None,
+        )
+        _carry_files(w, src.root, None)
+        if table.num_rows == 0:
+            w.finish(table, card)  # raises: nothing kept
+        # The rows of a validated table keep unique frame ids: no need to hash them again.
+        report = validate(table, "frames", _unique_ids=True)
+        w._write(report.table, report.extra_columns, card)
+        w._done = True
+    return out
+
+
+def _missing_image_arrow(src: DatasetSource, table: pa.Table, rel: str) -> str:
+    row = int(pc.index(table.column("image_path"), rel).as_py())
+    return (
+        f"image {rel} of frame {table.column('frame_id')[row].as_py()} is missing from the "
+        f"dataset {src.root}; restore the file, or drop the frame from frames.parquet and re-run"
+    )

@@ -234,6 +234,7 @@ def validate(
     *,
     source: PathLike | None = None,
     allow_extra: bool = True,
+    _unique_ids: bool = False,
 ) -> ValidationReport:
     """Check ``data`` against the ``kind`` schema and return a conforming Arrow table.
 
@@ -246,6 +247,8 @@ def validate(
         kind: 'poses' or 'frames'.
         source: file the data came from, named in error messages.
         allow_extra: when False, columns not in the schema are an error.
+        _unique_ids: the caller knows frame ids are unique (rows of a validated table),
+            so they are not hashed again.
 
     Raises:
         SchemaError: listing every missing column, wrong type, null in a required column,
@@ -295,9 +298,9 @@ def validate(
             continue
         arrays.append(col)
         fields.append(f.arrow_field())
-    if kind == "frames" and "frame_id" in present and not problems:
+    if kind == "frames" and "frame_id" in present and not problems and not _unique_ids:
         ids = table.column("frame_id")
-        if pc.count_distinct(ids).as_py() != table.num_rows:
+        if not _ids_unique(ids):
             dup = _first_duplicate(ids)
             problems.append(f"frame_id is not unique (e.g. {dup!r} appears more than once)")
     if problems:
@@ -312,6 +315,21 @@ def validate(
     meta = dict(arrow_schema(kind).metadata)
     out = pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
     return ValidationReport(out, extra, tuple(filled))
+
+
+def _ids_unique(ids: pa.ChunkedArray) -> bool:
+    """Whether the (non-null) ``ids`` are unique.
+
+    Ids written in order (``run01-000001``, ...) are strictly increasing, which one
+    vectorised comparison shows; otherwise they are hashed (several times slower).
+    """
+    n = len(ids)
+    if n < 2:
+        return True
+    if pc.all(pc.less(ids[:-1], ids[1:])).as_py():
+        return True
+    # unique() is cheaper than count_distinct() on strings (no nulls here: checked before).
+    return len(pc.unique(ids)) == n
 
 
 def _first_null(col: pa.ChunkedArray) -> int:

@@ -734,9 +734,26 @@ def split_dataset(
     With ``folds`` the ``fold`` column is filled (``test``/``val`` ignored), otherwise the
     ``split`` column. Returns the output path and the report (recorded in the card).
     """
-    from labeltools.dataset import Step, deriving, fingerprint, write_derived
+    import pyarrow as pa
 
-    with deriving(dataset, output, overwrite=overwrite) as src:
+    from labeltools.dataset import (
+        Dataset,
+        Step,
+        deriving_source,
+        fingerprint,
+        write_derived,
+        write_derived_table,
+    )
+
+    with deriving_source(dataset, output, overwrite=overwrite) as src:
+        if isinstance(src, Dataset):
+            frames = src.frames
+        else:
+            # Only the columns the assignment reads (all of them when a stratify column is
+            # missing, for the message); the output is written from Arrow.
+            names = src.table.column_names
+            strat = [stratify] if stratify in names else names if stratify is not None else []
+            frames = src.frames(["frame_id", "sequence", "timestamp_ns", "x", "y", "yaw", *strat])
         common: dict[str, Any] = {
             "by": by,
             "block_s": block_s,
@@ -745,23 +762,49 @@ def split_dataset(
             "seed": seed,
         }
         if folds is not None:
-            result = assign_folds(src.frames, folds=folds, **common)
+            result = assign_folds(frames, folds=folds, **common)
             params: dict[str, Any] = {"folds": folds, **common}
         else:
-            result = assign_splits(src.frames, test=test, val=val, **common)
+            result = assign_splits(frames, test=test, val=val, **common)
             params = {"test": test, "val": val, **common}
+        del frames  # the assignment's columns are not needed for the write
         if by != "block":
             params.pop("block_s")
         else:
             params["block_s"] = result.report.block_s
         warnings = list(result.report.warnings)
-        if folds is None and "split" in src.frames.columns and src.frames["split"].notna().any():
+        if isinstance(src, Dataset):
+            replaced = "split" in src.frames.columns and src.frames["split"].notna().any()
+        else:
+            col = src.table.column("split") if "split" in src.table.column_names else None
+            replaced = col is not None and col.null_count < len(col)
+        if folds is None and replaced:
             warnings.append("the input's split column was replaced.")
         rep = result.report
         if len(warnings) != len(rep.warnings):
             rep = dataclasses.replace(rep, warnings=tuple(warnings))
-        inputs = {"dataset": fingerprint(src.root)} if src.root is not None else {}
+        if isinstance(src, Dataset):
+            inputs = {"dataset": fingerprint(src.root)} if src.root is not None else {}
+        else:
+            inputs = {"dataset": src.fingerprint()}
         step = Step(step="split", parameters=params, inputs=inputs, summary=rep.to_json())
-        out = write_derived(src, result.apply(src.frames), output, step=step, overwrite=overwrite)
+        if isinstance(src, Dataset):
+            out = write_derived(
+                src, result.apply(src.frames), output, step=step, overwrite=overwrite
+            )
+        else:
+            kept = result.values[result.keep]
+            if result.report.column == "split":
+                column = pa.array(kept, type=pa.string())
+            else:
+                column = pa.array(kept.astype(np.int16), type=pa.int16())
+            out = write_derived_table(
+                src,
+                result.keep,
+                output,
+                step=step,
+                replace={result.report.column: column},
+                overwrite=overwrite,
+            )
     log.info("%s", rep.summary())
     return out, rep

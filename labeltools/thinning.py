@@ -495,11 +495,22 @@ def thin_dataset(
     The card of the output records the step with its parameters (the cell actually used
     included) and the report. Returns the output path and the report.
     """
-    from labeltools.dataset import Step, deriving, fingerprint, write_derived
+    from labeltools.dataset import (
+        Dataset,
+        Step,
+        deriving_source,
+        fingerprint,
+        write_derived,
+        write_derived_table,
+    )
 
-    with deriving(dataset, output, overwrite=overwrite) as src:
+    with deriving_source(dataset, output, overwrite=overwrite) as src:
+        # A folder is read as Arrow: the kernel gets only the columns it reads, and the
+        # kept rows are written from Arrow (the same bytes as through pandas).
+        cols = ["x", "y", "yaw", "timestamp_ns", *(["sequence"] if by_sequence else [])]
+        frames = src.frames if isinstance(src, Dataset) else src.frames(cols)
         result = thin_frames(
-            src.frames,
+            frames,
             threshold=threshold,
             cell=cell,
             yaw_bins=yaw_bins,
@@ -507,6 +518,7 @@ def thin_dataset(
             seed=seed,
             units=src.units,
         )
+        del frames  # the kernel's columns are not needed for the write
         rep = result.report
         params: Mapping[str, Any] = {
             "threshold": rep.threshold,
@@ -515,8 +527,16 @@ def thin_dataset(
             "by_sequence": rep.by_sequence,
             "seed": rep.seed,
         }
-        inputs = {"dataset": fingerprint(src.root)} if src.root is not None else {}
+        if isinstance(src, Dataset):
+            inputs = {"dataset": fingerprint(src.root)} if src.root is not None else {}
+        else:
+            inputs = {"dataset": src.fingerprint()}
         step = Step(step="thin", parameters=params, inputs=inputs, summary=rep.to_json())
-        out = write_derived(src, result.apply(src.frames), output, step=step, overwrite=overwrite)
+        if isinstance(src, Dataset):
+            out = write_derived(
+                src, result.apply(src.frames), output, step=step, overwrite=overwrite
+            )
+        else:
+            out = write_derived_table(src, result.keep, output, step=step, overwrite=overwrite)
     log.info("%s", rep.summary())
     return out, rep
