@@ -45,9 +45,11 @@ def _parse_rooms(value: str) -> list[str] | None:
     "--rooms",
     default="all",
     show_default=True,
-    metavar="R1,R2|all",
+    metavar="R1,R2|all|discover",
     help="Rooms to split (the `room` column); the others keep their zones. Without a room "
-    "column the whole dataset is one room.",
+    "column the whole dataset is one room, unless `discover`: find the rooms first, "
+    "splitting the visited floor at its narrow passages (doors), then zone each "
+    "(docs/zones.md).",
 )
 @click.option(
     "--k-min",
@@ -179,13 +181,17 @@ def split_rooms(
         axis=None if axis == "none" else cast(Axis, axis),
         n_neighbors=neighbors,
     )
-    wanted = _parse_rooms(rooms)
+    discover = rooms.strip() == "discover"
+    wanted = None if discover else _parse_rooms(rooms)
     src = read_dataset(dataset)
-    # Resolve the rooms first, so a typo fails before any work (with the list of rooms).
-    try:
-        n_rooms = len(select_rooms(src.frames, wanted))
-    except InputError as exc:
-        raise InputError(f"{dataset}: {exc}") from exc
+    # Resolve the rooms first, so a typo fails before any work (with the list of rooms);
+    # discovered rooms are not known before the discovery.
+    n_rooms: int | None = None
+    if not discover:
+        try:
+            n_rooms = len(select_rooms(src.frames, wanted))
+        except InputError as exc:
+            raise InputError(f"{dataset}: {exc}") from exc
     with progress(n_rooms, "split-rooms") as update:
         report = run(
             src,
@@ -193,6 +199,7 @@ def split_rooms(
             rooms=wanted,
             features=cast(Features, features),
             options=options,
+            discover=discover,
             overwrite=overwrite,
             progress=update,
         )

@@ -1,11 +1,13 @@
 """Zones: split rooms into sub-zones by spectral clustering of places (``split-rooms``).
 
 Holds the options and result (:mod:`.options`), the one-room kernel :func:`spectral_zones`
-with its tested building blocks (:mod:`.kernel`) and the dataset step (:mod:`.rooms`).
+with its tested building blocks (:mod:`.kernel`), room discovery on floors without room
+labels (:mod:`.discover`) and the dataset step (:mod:`.rooms`).
 """
 
 from __future__ import annotations
 
+from labeltools.zones.discover import DiscoverOptions, RoomDiscovery, discover_rooms
 from labeltools.zones.kernel import spectral_zones
 from labeltools.zones.options import (
     DEFAULT_CELL_M,
@@ -27,6 +29,7 @@ from labeltools.zones.rooms import (
     Features,
     RoomZones,
     SplitRoomsReport,
+    discover_frames,
     select_rooms,
     split_rooms,
     zone_frames,
@@ -44,12 +47,16 @@ __all__ = [
     "ROOM_NONE",
     "ZONES_NAME",
     "Axis",
+    "DiscoverOptions",
     "Features",
+    "RoomDiscovery",
     "RoomZones",
     "SplitRoomsReport",
     "ZoneOptions",
     "ZoneParams",
     "ZoneResult",
+    "discover_frames",
+    "discover_rooms",
     "select_rooms",
     "spectral_zones",
     "split_rooms",

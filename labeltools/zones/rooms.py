@@ -2,8 +2,10 @@
 
 :func:`zone_frames` runs :func:`~labeltools.zones.spectral_zones` once per room of a
 frames table, with the same :class:`~labeltools.zones.ZoneOptions` for every room;
-:func:`split_rooms` is the dataset step behind ``labeltools split-rooms``: it writes a new
-dataset with the ``zone`` column and ``zones.json``.
+:func:`discover_frames` finds the rooms of a table without a ``room`` column
+(:func:`~labeltools.zones.discover_rooms`); :func:`split_rooms` is the dataset step behind
+``labeltools split-rooms``: it writes a new dataset with the ``zone`` column (and, with
+``discover``, the ``room`` column) and ``zones.json``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 
 from labeltools._typing import IntArray, PathLike, Units
 from labeltools.errors import InputError, ParameterError
+from labeltools.zones.discover import DiscoverOptions, RoomDiscovery, discover_rooms
 from labeltools.zones.kernel import spectral_zones
 from labeltools.zones.options import ZoneOptions, ZoneParams, ZoneResult
 
@@ -39,6 +42,7 @@ __all__ = [
     "Features",
     "RoomZones",
     "SplitRoomsReport",
+    "discover_frames",
     "select_rooms",
     "split_rooms",
     "zone_frames",
@@ -192,6 +196,57 @@ def zone_frames(
     return column, tuple(results)
 
 
+def discover_frames(
+    frames: pd.DataFrame,
+    *,
+    units: Units = "m",
+    options: DiscoverOptions | None = None,
+) -> tuple[pd.Series[Any], RoomDiscovery]:
+    """Find the rooms of a frames table that has none (:func:`~labeltools.zones.discover_rooms`).
+
+    Args:
+        frames: a frames table (``x``, ``y``) without a ``room`` column, or with an
+            all-empty one.
+        units: the dataset's unit of length.
+        options: the discovery's tuning (:class:`~labeltools.zones.DiscoverOptions`).
+
+    Returns:
+        The new ``room`` column (categorical, ``room-1``, ``room-2``, ... along the floor's
+        main axis; aligned with ``frames``) and the discovery (areas, cuts, rasters).
+
+    Raises:
+        InputError: the table already has rooms, or NaN positions (naming the first frame).
+    """
+    import pandas as pd
+
+    if "room" in frames.columns and frames["room"].notna().any():
+        listing = ", ".join(
+            f"{name} ({len(idx)} frames)"
+            for name, idx in _room_groups(frames).items()
+            if name != ROOM_NONE
+        )
+        raise InputError(
+            f"the frames already have rooms ({listing}); room discovery is for datasets "
+            "without a room column: split the rooms they have, or drop the column first"
+        )
+    xy = frames[["x", "y"]].to_numpy(dtype=np.float64)
+    bad = ~np.isfinite(xy).all(axis=1)
+    if bad.any():
+        first = frames["frame_id"].iat[int(np.flatnonzero(bad)[0])]
+        raise InputError(
+            f"{int(bad.sum())} frame(s) have NaN or infinite x/y (first: frame {first}); "
+            "drop or repair them before discovering rooms"
+        )
+    found = discover_rooms(xy, units=units, options=options)
+    column = pd.Series(
+        pd.Categorical.from_codes(found.labels, categories=pd.Index(list(found.names))),
+        index=frames.index,
+        name="room",
+    )
+    log.info("discovered %d rooms in %d frames", found.n_rooms, len(frames))
+    return column, found
+
+
 # ----------------------------------------------------------------------------- step
 
 
@@ -212,12 +267,14 @@ class SplitRoomsReport:
     """Rooms that were not split (their zones were kept as they were)."""
     warnings: tuple[str, ...] = ()
     """Things to look at; split-rooms has none today (a room left whole is in the summary)."""
+    discovery: RoomDiscovery | None = None
+    """With ``discover``: the rooms found (areas, cuts and the free-space rasters)."""
 
     def to_json(self) -> dict[str, Any]:
-        """The content of ``zones.json``."""
+        """The content of ``zones.json`` (with ``discover``, also ``discovery``)."""
         from labeltools._version import __version__
 
-        return {
+        doc: dict[str, Any] = {
             "step": "split-rooms",
             "labeltools_version": __version__,
             "units": self.units,
@@ -225,11 +282,17 @@ class SplitRoomsReport:
             "rooms": {r.room: r.to_json() for r in self.rooms},
             "unselected_rooms": list(self.unselected),
         }
+        if self.discovery is not None:
+            doc["discovery"] = self.discovery.to_json()
+        return doc
 
     def summary(self) -> str:
         """A human summary: per room the whole silhouette curve and the chosen k."""
-        where = f" -> {self.output} (zone column, {ZONES_NAME})" if self.output else ""
+        columns = "room and zone columns" if self.discovery is not None else "zone column"
+        where = f" -> {self.output} ({columns}, {ZONES_NAME})" if self.output else ""
         lines = [f"split-rooms: {len(self.rooms)} room(s), {self.n_frames} frames{where}"]
+        if self.discovery is not None:
+            lines.extend(_discovery_lines(self.discovery, self.units))
         for r in self.rooms:
             lines.extend(_room_lines(r, self.units))
         if self.unselected:
@@ -277,6 +340,37 @@ def _room_lines(r: RoomZones, units: Units) -> list[str]:
     return lines
 
 
+def _discovery_lines(d: RoomDiscovery, units: Units) -> list[str]:
+    """The summary's account of room discovery: rooms with their areas, and the cuts."""
+    scale = 1e-3 if units == "mm" else 1.0  # areas shown in m² whatever the unit
+    door = d.parameters.get("door_width", math.nan)
+    decimals = 2 if units == "m" else 0
+    lines = [
+        f"  rooms discovered in the visited free space (cells of {d.cell:.3g} {units}, cut at "
+        f"passages up to {door:g} {units} wide): "
+        f"{d.n_rooms} room(s), {len(d.doors)} cut(s)"
+    ]
+    rooms = [
+        f"{name} {d.areas[i] * scale * scale:.1f} m² ({d.frames[i]} frames)"
+        for i, name in enumerate(d.names)
+    ]
+    lines.append("      " + ", ".join(rooms))
+    if d.doors:
+        cuts = [
+            f"{d.names[c.rooms[0]]}|{d.names[c.rooms[1]]} at "
+            f"({c.x:.{decimals}f}, {c.y:.{decimals}f}) {c.width:.{decimals}f} {units}"
+            for c in d.doors
+        ]
+        lines.append("      cuts: " + ", ".join(cuts))
+    if d.speck_frames:
+        lines.append(
+            f"      {d.speck_frames} frame(s) in specks of free space too small for a room "
+            "joined the nearest room"
+        )
+    lines.extend(f"      note: {n}" for n in d.notes)
+    return lines
+
+
 def _step_parameters(
     options: ZoneOptions,
     *,
@@ -319,6 +413,7 @@ def split_rooms(
     rooms: Sequence[str] | str | None = None,
     features: Features = DEFAULT_FEATURES,
     options: ZoneOptions | None = None,
+    discover: bool | DiscoverOptions = False,
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
     **overrides: Unpack[ZoneParams],
@@ -332,22 +427,38 @@ def split_rooms(
     Args:
         dataset: input dataset directory (or a :class:`~labeltools.dataset.Dataset`).
         output: new dataset directory; an error if it exists unless ``overwrite``.
-        rooms, features: as in :func:`zone_frames`.
+        rooms, features: as in :func:`zone_frames`; with ``discover``, ``rooms`` names
+            discovered rooms (``room-1``, ...).
         options: the tuning (:class:`~labeltools.zones.ZoneOptions`); its seed defaults to
             0, so the same input always gives the same zones.
+        discover: for a dataset without rooms: first find them in the visited free space
+            (:func:`discover_frames`; ``True`` for the default
+            :class:`~labeltools.zones.DiscoverOptions`), write them as the ``room``
+            column, and record them (areas, cuts, rasters) under ``discovery`` in
+            ``zones.json``.
         **overrides: fields of ``options`` to replace, e.g. ``k_range=(2, 6)``.
 
     Returns:
         A :class:`SplitRoomsReport` (``.summary()`` is what the CLI prints).
+
+    Raises:
+        InputError: unknown room, NaN positions; with ``discover``, a dataset that
+            already has rooms.
     """
     from labeltools.dataset import Step, deriving, fingerprint, write_derived
 
     opts = ZoneOptions.resolve(options, **overrides)
+    found_opts = discover if isinstance(discover, DiscoverOptions) else None
+    discovering = found_opts is not None or discover is True
     with deriving(dataset, output, overwrite=overwrite) as src:
         units = src.units
+        frames = src.frames.copy()
+        found: RoomDiscovery | None = None
         try:
+            if discovering:
+                frames["room"], found = discover_frames(frames, units=units, options=found_opts)
             zone, results = zone_frames(
-                src.frames,
+                frames,
                 units=units,
                 rooms=rooms,
                 features=features,
@@ -359,18 +470,21 @@ def split_rooms(
                 raise
             raise InputError(f"{src.root}: {exc}") from exc
         selected = {r.room for r in results}
-        unselected = tuple(r for r in _room_groups(src.frames) if r not in selected)
+        unselected = tuple(r for r in _room_groups(frames) if r not in selected)
         split = None if rooms is None or rooms == "all" else [r.room for r in results]
         params = _step_parameters(opts, units=units, features=features, rooms=split)
+        if found is not None:
+            params["rooms_from"] = "discover"
+            params["discover"] = dict(found.parameters)
         report = SplitRoomsReport(
             output=Path(output),
             units=units,
-            n_frames=len(src.frames),
+            n_frames=len(frames),
             rooms=results,
             parameters=params,
             unselected=unselected,
+            discovery=found,
         )
-        frames = src.frames.copy()
         frames["zone"] = zone
         step = Step(
             step="split-rooms",
@@ -387,6 +501,7 @@ def split_rooms(
                 },
                 "unselected_rooms": list(unselected),
                 "zones_file": ZONES_NAME,
+                **({"discovered_rooms": found.n_rooms} if found is not None else {}),
             },
         )
         text = json.dumps(report.to_json(), indent=2, allow_nan=False) + "\n"
