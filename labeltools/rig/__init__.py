@@ -1,5 +1,6 @@
 """The physical rig: print-ready marker sheets (``markers``), the arena file template
-(``template``) and camera calibration from ChArUco or chessboard views (``calibrate``).
+(``template``), calibration boards (``board``) and camera calibration from ChArUco or
+chessboard views (``calibrate``).
 
 Importing this package loads none of its modules (OpenCV only when a function runs).
 """
@@ -11,17 +12,14 @@ from typing import TYPE_CHECKING
 from labeltools._lazy import LazyExports
 
 if TYPE_CHECKING:
+    from labeltools.rig.board import BoardSpec, board_sheet, parse_board, write_board_sheet
     from labeltools.rig.calibrate import (
         BoardDetector,
-        BoardSpec,
         Calibration,
         CalibrationReport,
-        board_sheet,
         calibrate,
         calibrate_views,
-        parse_board,
         select_views,
-        write_board_sheet,
     )
     from labeltools.rig.markers import (
         MarkerSheetsReport,
@@ -38,15 +36,15 @@ if TYPE_CHECKING:
 #: Public name -> the module that defines it.
 _HOMES = {
     "BoardDetector": "calibrate",
-    "BoardSpec": "calibrate",
+    "BoardSpec": "board",
     "Calibration": "calibrate",
     "CalibrationReport": "calibrate",
-    "board_sheet": "calibrate",
+    "board_sheet": "board",
     "calibrate": "calibrate",
     "calibrate_views": "calibrate",
-    "parse_board": "calibrate",
+    "parse_board": "board",
     "select_views": "calibrate",
-    "write_board_sheet": "calibrate",
+    "write_board_sheet": "board",
     "ArenaTemplateReport": "template",
     "MarkerSheetsReport": "markers",
     "arena_template": "template",
@@ -77,5 +75,5 @@ __all__ = [
 ]
 
 __getattr__, __dir__ = LazyExports(
-    __name__, _HOMES, modules=("calibrate", "markers", "template"), names=__all__
+    __name__, _HOMES, modules=("board", "calibrate", "markers", "template"), names=__all__
 ).hooks()

@@ -36,6 +36,7 @@ __all__ = [
     "SheetMarker",
     "Text",
     "draw_page",
+    "draw_ruler",
     "layout_sheets",
     "page_svg",
     "sheet_markers",
@@ -384,7 +385,7 @@ def _draw_marker(p: Placement) -> list[Group]:
     ]
 
 
-def _draw_ruler(page_h: float) -> Group:
+def draw_ruler(page_h: float) -> Group:
     """A 100 mm ruler with mm ticks (longer every 5 and 10 mm) and its caption."""
     x0 = MARGIN_MM
     caption_y = page_h - MARGIN_MM - 0.6
@@ -421,7 +422,7 @@ def draw_page(layout: SheetLayout, page: int) -> tuple[Group, ...]:
     groups = [Group("header", texts=(Text(MARGIN_MM, MARGIN_MM + 3.0, 3.0, head),))]
     for p in layout.on_page(page):
         groups += _draw_marker(p)
-    groups.append(_draw_ruler(layout.height_mm))
+    groups.append(draw_ruler(layout.height_mm))
     return tuple(groups)
 
 
