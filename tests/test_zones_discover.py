@@ -566,3 +566,14 @@ def test_cli_rooms_discover(tmp_path: Path) -> None:
     frames = read_dataset(out).frames
     assert sorted(frames["room"].astype(str).unique()) == ["room-1", "room-2"]
     assert frames["zone"].notna().all()
+
+
+def test_unscored_k_are_named_in_words(tmp_path: Path) -> None:
+    from labeltools.dataset import read_dataset
+    from labeltools.zones import split_rooms
+    from tests.factories.datasets import make_dataset
+
+    src = read_dataset(make_dataset(tmp_path / "ds", n=20))
+    text = split_rooms(src, tmp_path / "z", k_range=(2, 15)).summary()
+    assert "not scored: the room has too few occupied cells" in text, text
+    assert "(-:" not in text

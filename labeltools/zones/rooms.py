@@ -325,9 +325,12 @@ def _room_lines(r: RoomZones, units: Units) -> list[str]:
             mark = "*" if k == res.k else " "
             curve.append(f"{k}:{s:6.3f}{mark}" if math.isfinite(s) else f"{k}:    - ")
         lines.append(("      silhouette  " + " ".join(curve)).rstrip())
-        if len(finite) < len(res.scores):
+        missing = [k for k, s in sorted(res.scores.items()) if not math.isfinite(s)]
+        if missing:
+            ks = ", ".join(str(k) for k in missing)
             lines.append(
-                "      (-: not possible: a zone needs 2 occupied cells, and k distinct clusters)"
+                f"      k = {ks} not scored: the room has too few occupied cells (2 per "
+                "zone) or fewer distinct clusters than that"
             )
     if res.cuts:
         assert res.axis is not None
