@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -157,16 +158,35 @@ def fingerprint(path: PathLike, *, full_limit: int = 256 << 20) -> str:
     size = p.stat().st_size
     h = hashlib.sha256()
     chunk = 16 << 20
-    with p.open("rb") as fh:
+    with p.open("rb", buffering=0) as fh:
         if size <= max(full_limit, 2 * chunk):
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
+            _hash_blocks(fh, h, None)
             return "sha256:" + h.hexdigest()
         h.update(str(size).encode())
-        h.update(fh.read(chunk))
+        _hash_blocks(fh, h, chunk)
         fh.seek(size - chunk)
-        h.update(fh.read(chunk))
+        _hash_blocks(fh, h, chunk)
     return "partial-sha256:" + h.hexdigest()
+
+
+_BLOCK = 1 << 18
+"""Bytes read at a time (256 KiB): hashing costs the same from 64 KiB up, and memory stays
+at one block whichever part of the file is hashed."""
+
+
+def _hash_blocks(fh: io.FileIO, h: hashlib._Hash, limit: int | None) -> None:
+    """Feed ``limit`` bytes (None: the rest) of ``fh`` to ``h``, one block at a time into a
+    reused buffer."""
+    buf = bytearray(_BLOCK)
+    view = memoryview(buf)
+    left = limit
+    while left is None or left > 0:
+        n = fh.readinto(view if left is None or left >= _BLOCK else view[:left])
+        if not n:
+            break
+        h.update(view[:n])
+        if left is not None:
+            left -= n
 
 
 def read_card(card_path: PathLike) -> Card:

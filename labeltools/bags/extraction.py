@@ -10,15 +10,24 @@ messages (a few int64 per message), never by image bytes:
    raw message bytes (see :mod:`labeltools.bags.raw`; the first message of each topic is
    checked against a full deserialisation, and TF is always deserialised);
 2. the image topic alone is streamed again, and only the matched images are decoded and
-   written, one at a time. A CompressedImage is not deserialised either: its data is a
-   view of the message bytes, written to its file without a copy.
+   written. A CompressedImage is not deserialised either: its data is a view of the
+   message bytes, written to its file without a copy. Encoding (raw images to PNG, say)
+   runs on a few threads (:class:`~labeltools.bags.images.EncodePool`) while the next
+   messages are read; files, names and the frame table are the same as one thread's.
+
+CompressedImages kept as they are skip pass 2: their files are written as pass 1 reads
+them, and those of the images that get no pose are deleted after matching.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
+import functools
 import os
 import re
+from array import array
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -31,13 +40,17 @@ from labeltools._typing import IntArray, PathLike
 from labeltools.bags.formats import as_paths, format_of
 from labeltools.bags.hints import seconds_text
 from labeltools.bags.images import (
+    DEFAULT_ENCODE_WORKERS,
     DEFAULT_IMAGE_FORMAT,
     IMAGE_FORMATS,
     JPEG_QUALITY,
+    MAX_ENCODE_WORKERS,
+    EncodePool,
     ImageFiles,
     ImageFormat,
     encode_compressed,
     encode_raw,
+    kept_as_is,
 )
 from labeltools.bags.matching import Match, _nearest, clean_poses, match_arrays
 from labeltools.bags.opening import Bag, Topic, check_decodable, open_bag
@@ -176,6 +189,7 @@ def extract(
     camera: OnboardCamera | None = None,
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
+    encode_workers: int = DEFAULT_ENCODE_WORKERS,
     **match_fields: Unpack[MatchFields],
 ) -> ExtractReport:
     """Match images with poses in each recording and write one dataset (atomically).
@@ -200,6 +214,8 @@ def extract(
         camera: the onboard camera for the card (see :func:`labeltools.bags.camera.bag_camera`).
         overwrite: replace an existing ``out``.
         progress: called with the number of image messages handled, as they are.
+        encode_workers: threads that encode and write the images (1: the calling thread
+            alone). The output is the same for any number.
         **match_fields: single matching options by name, replacing those of ``match``:
             ``mode`` (``approx`` or ``interpolate``), ``age_penalty``, ``max_interval_ns``
             (None pairs however far apart), ``queue_size``, ``flush``, ``max_gap_ns``.
@@ -218,6 +234,7 @@ def extract(
     if image_format not in IMAGE_FORMATS:
         raise ParameterError(f"image format {image_format!r} is not one of keep, jpg, png")
     check_int_range("jpeg_quality", jpeg_quality, 1, 100)
+    check_int_range("encode_workers", encode_workers, 1, MAX_ENCODE_WORKERS)
     options = match_options(match, **match_fields)
     opts = _Options(
         image_topic=image_topic,
@@ -228,6 +245,7 @@ def extract(
         jpeg_quality=jpeg_quality,
         typedefs=typedefs,
         progress=progress,
+        encode_workers=int(encode_workers),
     )
     items, inputs, names = _recordings(bags)
     reports: list[SequenceReport] = []
@@ -276,6 +294,8 @@ class _Options:
     jpeg_quality: int
     typedefs: Mapping[str, Any] | None
     progress: Callable[[int], None] | None
+    encode_workers: int
+    """Not a parameter of the card: the output is the same for any number."""
 
     def parameters(self) -> dict[str, Any]:
         """The card's step parameters."""
@@ -361,10 +381,11 @@ def _extract_one(
     """Scan, choose the time base, pair, write the images; the report and the frame rows."""
     warnings: list[str] = []
     with open_bag(paths, typedefs=opts.typedefs) as bag:
-        scan = _scan(bag, opts)
+        images = ImageFiles(writer, name)
+        scan = _scan(bag, opts, images)
         base = _time_base(bag, scan, warnings)
         pairs = _pair(bag, scan, base, opts.match, warnings)
-        files, encodings = _write_images(bag, scan, pairs.rows, ImageFiles(writer, name), opts)
+        files, encodings = _write_images(bag, scan, pairs.rows, images, opts)
     report = SequenceReport(
         sequence=name,
         path=", ".join(str(p) for p in paths),
@@ -394,11 +415,13 @@ class _Scan:
     image_stamps: IntArray
     image_log: IntArray
     track: PoseTrack
+    kept: _KeptImages | None = None
+    """The CompressedImage files written as they were read, if any."""
 
 
-def _scan(bag: Bag, opts: _Options) -> _Scan:
+def _scan(bag: Bag, opts: _Options, files: ImageFiles | None = None) -> _Scan:
     """Check the topics, then read poses and image stamps (from the raw bytes where the
-    layout allows)."""
+    layout allows), and write the CompressedImages kept as they are into ``files``."""
     if bag.message_count == 0:
         raise BagError(f"{bag.label} contains no messages")
     it = bag.topic(opts.image_topic, role="image topic")
@@ -408,14 +431,19 @@ def _scan(bag: Bag, opts: _Options) -> _Scan:
     if it.name == pt.name:
         raise BagError(f"image and pose topic are the same ({it.name})")
     stamps = Stamps(bag, it)
-    img_stamp: list[int] = []
-    img_log: list[int] = []
+    kept = None
+    if files is not None and it.msgtype == COMPRESSED:
+        kept = _KeptImages(bag, it, files, opts)
+    img_stamp = array("q")  # packed: 8 bytes an image message
+    img_log = array("q")
     poses = PoseCollector(bag, pt, opts.tf)
     static = {s.name: s for s in static_tf_topics(bag, pt)}
     for topic, t_log, raw in bag.scan([it.name, pt.name, *static]):
         if topic == it.name:
             img_stamp.append(stamps(raw))
             img_log.append(t_log)
+            if kept is not None:
+                kept.add(raw)
         elif topic in static:
             poses.add_static(static[topic], raw)
         else:
@@ -423,10 +451,96 @@ def _scan(bag: Bag, opts: _Options) -> _Scan:
     return _Scan(
         image_topic=it,
         pose_topic=pt,
-        image_stamps=np.asarray(img_stamp, dtype=np.int64),
-        image_log=np.asarray(img_log, dtype=np.int64),
+        image_stamps=np.array(img_stamp, dtype=np.int64),
+        image_log=np.array(img_log, dtype=np.int64),
         track=poses.track(opts.match),
+        kept=kept,
     )
+
+
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+class _KeptImages:
+    """CompressedImages kept as they are (JPEG or PNG data, no conversion asked), written
+    as pass 1 reads them: pass 2 need not read the image topic again.
+
+    Off when the topic's first image needs a conversion (pass 2 does those, for the matched
+    images only), and given up, its files deleted, if the disk fills up. Messages the raw
+    reader cannot parse are left to pass 2 too, so they fail only if they are matched, as
+    before. Holds two references per image message. The files are written in the calling
+    thread: handing each one to a thread costs more than the write.
+    """
+
+    def __init__(self, bag: Bag, topic: Topic, files: ImageFiles, opts: _Options) -> None:
+        self.fields = CompressedData(bag, topic)
+        self.files = files
+        self.image_format = opts.image_format
+        self.progress = opts.progress
+        self.reported = 0
+        """Image messages reported to ``progress`` so far."""
+        self.active = True
+        self.decided = False
+        self.ext: list[str] = []
+        """Per image message: the extension of the file written, or ``""``."""
+        self.formats: list[str] = []
+        self._strings: dict[str, str] = {}
+
+    def add(self, raw: bytes) -> None:
+        """The next message of the image topic."""
+        idx = len(self.ext)
+        self.ext.append("")
+        self.formats.append("")
+        if not self.active:
+            return
+        try:
+            cformat, cdata = self.fields(raw)
+        except BagError:
+            kept = None  # undeserialisable: an error only if it is matched (in pass 2)
+        else:
+            kept = kept_as_is(cdata, cformat, self.image_format)
+            if kept is None and not self.decided:
+                self.active = False
+                return
+        if kept is not None:
+            self.decided = True
+            data, ext = kept
+            try:
+                self.files.write(f"{idx:06d}.{ext}", data)
+            except OSError as exc:
+                if exc.errno not in _DISK_FULL:
+                    raise
+                self._give_up()
+                return
+            self.ext[idx] = self._strings.setdefault(ext, ext)
+            self.formats[idx] = self._strings.setdefault(cformat, cformat)
+        if self.progress is not None:
+            self.progress(1)
+            self.reported += 1
+
+    def _give_up(self) -> None:
+        """Delete the files written (the unmatched images may be what filled the disk): pass 2
+        writes the matched ones."""
+        for idx, ext in enumerate(self.ext):
+            if ext:
+                with contextlib.suppress(FileNotFoundError):  # the one that failed, say
+                    self.files.remove(f"{idx:06d}.{ext}")
+        self.active = False
+        self.ext = [""] * len(self.ext)
+
+    def collect(self, wanted: dict[int, int], paths: list[str], encodings: list[str]) -> None:
+        """Fill ``paths`` and ``encodings`` of the matched images written, taking them out of
+        ``wanted`` (image index -> slot); delete the files of the unmatched ones."""
+        for idx, ext in enumerate(self.ext):
+            if not ext:
+                continue
+            name = f"{idx:06d}.{ext}"
+            slot = wanted.pop(idx, None)
+            if slot is None:
+                self.files.remove(name)
+            else:
+                paths[slot] = self.files.relative(name)
+                encodings[slot] = f"compressed:{self.formats[idx]}"
 
 
 @dataclass(frozen=True)
@@ -584,7 +698,8 @@ def _no_pairs_message(
 def _write_images(
     bag: Bag, scan: _Scan, rows_idx: IntArray, files: ImageFiles, opts: _Options
 ) -> tuple[list[str], list[str]]:
-    """Pass 2: stream the images, decode and write only the matched ones.
+    """Pass 2: stream the images, decode and write only the matched ones (those pass 1
+    has not written).
 
     Returns the dataset-relative path and the source encoding of each matched image.
     """
@@ -592,37 +707,62 @@ def _write_images(
     wanted = {int(i): k for k, i in enumerate(rows_idx)}
     paths_out: list[str] = [""] * rows_idx.size
     encodings: list[str] = [""] * rows_idx.size
-    fields = CompressedData(bag, it) if it.msgtype == COMPRESSED else None
+    reported = 0
+    if scan.kept is not None:
+        scan.kept.collect(wanted, paths_out, encodings)
+        reported = scan.kept.reported
+    step = progress if reported == 0 else None  # pass 1 reported: the rest comes at the end
+    fields = CompressedData(bag, it) if it.msgtype == COMPRESSED and wanted else None
     fmt, quality, label = opts.image_format, opts.jpeg_quality, bag.label
-    last = int(rows_idx.max())
+    last = max(wanted, default=-1)
     idx = -1
-    for _, _, raw in bag.messages([it.name]):
-        idx += 1
-        if idx > last:
-            break  # nothing more to write: do not read the rest of the recording
-        slot = wanted.get(idx)
-        if slot is not None:
-            where = f"{label}: image message {idx + 1} on {it.name} (image_index {idx})"
-            data: Buffer
-            if fields is not None:
-                cformat, cdata = fields(raw)
-                data, ext = encode_compressed(cdata, cformat, fmt, quality=quality, where=where)
-                encodings[slot] = f"compressed:{cformat}"
-            else:
-                msg = bag.deserialize(raw, it)
-                data, ext = encode_raw(msg, fmt, quality=quality, where=where)
-                encodings[slot] = str(msg.encoding)
-            paths_out[slot] = files.write(f"{idx:06d}.{ext}", data)
-        if progress is not None:
-            progress(1)
+    messages = bag.messages([it.name]) if wanted else iter(())  # pass 1 may have written all
+    with EncodePool[tuple[int, str]](opts.encode_workers) as pool:
+        for _, _, raw in messages:
+            idx += 1
+            if idx > last:
+                break  # nothing more to write: do not read the rest of the recording
+            slot = wanted.get(idx)
+            if slot is not None:
+                where = f"{label}: image message {idx + 1} on {it.name} (image_index {idx})"
+                encode: Callable[[], tuple[Buffer, str]]
+                if fields is not None:
+                    cformat, cdata = fields(raw)
+                    encode = functools.partial(
+                        encode_compressed, cdata, cformat, fmt, quality=quality, where=where
+                    )
+                    encodings[slot] = f"compressed:{cformat}"
+                else:
+                    msg = bag.deserialize(raw, it)
+                    encode = functools.partial(encode_raw, msg, fmt, quality=quality, where=where)
+                    encodings[slot] = str(msg.encoding)
+                for k, path in pool.submit(_image_job(files, slot, f"{idx:06d}", encode)):
+                    paths_out[k] = path
+            if step is not None:
+                step(1)
+                reported += 1
+        for k, path in pool.finish():
+            paths_out[k] = path
     if idx < last:
         raise BagError(
             f"{bag.label}: the image topic gave {idx + 1} messages on the second pass but "
             f"{n_img} on the first; the file changed while being read"
         )
-    if progress is not None and n_img > last + 1:
-        progress(n_img - last - 1)
+    if progress is not None and n_img > reported:
+        progress(n_img - reported)
     return paths_out, encodings
+
+
+def _image_job(
+    files: ImageFiles, slot: int, stem: str, encode: Callable[[], tuple[Buffer, str]]
+) -> Callable[[], tuple[int, str]]:
+    """Encode one image and write it as ``<stem>.<ext>``: ``(slot, dataset-relative path)``."""
+
+    def job() -> tuple[int, str]:
+        data, ext = encode()
+        return slot, files.write(f"{stem}.{ext}", data)
+
+    return job
 
 
 def _rows(

@@ -4,6 +4,9 @@ A CompressedImage holding JPEG or PNG data is written as it is unless another fo
 asked for; raw ``sensor_msgs/Image`` encodings are converted to OpenCV arrays (row padding
 and byte order honoured, Bayer demosaiced, YUV 4:2:2 converted). ``cv2`` is imported inside
 the functions.
+
+Encoding (PNG above all: about 8 ms a 640x480 frame, in libpng) releases the GIL, so
+:class:`EncodePool` runs it on a few threads while the caller reads the next messages.
 """
 
 from __future__ import annotations
@@ -12,8 +15,10 @@ import contextlib
 import logging
 import os
 import re
+import threading
+from collections import deque
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING, Any, Literal, TypeAlias, get_args
+from typing import TYPE_CHECKING, Any, Generic, Literal, TypeAlias, TypeVar, get_args
 
 import numpy as np
 import numpy.typing as npt
@@ -23,18 +28,25 @@ from labeltools.bags.raw import Buffer, data_of
 from labeltools.errors import BagError
 
 if TYPE_CHECKING:
+    from concurrent.futures import Future
+    from types import TracebackType
+
     from labeltools.dataset import DatasetWriter
 
 __all__ = [
+    "DEFAULT_ENCODE_WORKERS",
     "DEFAULT_IMAGE_FORMAT",
     "IMAGE_FORMATS",
     "JPEG_QUALITY",
+    "MAX_ENCODE_WORKERS",
     "RAW_ENCODINGS",
+    "EncodePool",
     "ImageFiles",
     "ImageFormat",
     "decode_image",
     "encode_compressed",
     "encode_raw",
+    "kept_as_is",
 ]
 
 log = logging.getLogger(__name__)
@@ -46,6 +58,21 @@ IMAGE_FORMATS: tuple[ImageFormat, ...] = get_args(ImageFormat)
 DEFAULT_IMAGE_FORMAT: ImageFormat = "keep"
 #: JPEG quality when bag-extract encodes a JPEG.
 JPEG_QUALITY = 95
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))  # the CPUs this process may run on
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+#: Threads that encode images by default: two, or one on a single-CPU machine (most of the
+#: gain on a laptop, little memory). More help on bigger machines until the one thread that
+#: reads the recording is the bottleneck.
+DEFAULT_ENCODE_WORKERS = min(2, _cpus())
+#: Most encode threads accepted.
+MAX_ENCODE_WORKERS = 64
 
 
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -175,40 +202,55 @@ def _c_stderr() -> Iterator[Callable[[], str]]:
     print their complaints about a damaged image there, around labeltools' own error line).
 
     Yields a function returning the text (after the block). Whatever another thread writes
-    to fd 2 in the meantime is collected too; labeltools' threads only hash files then.
+    to fd 2 in the meantime is collected too. fd 2 is one per process, so encode threads
+    take turns here (the decode is serialised; their encodes are not).
     """
     import tempfile
 
-    text = ""
-    try:
-        saved = os.dup(2)
-    except OSError:  # no fd 2 to redirect: nothing can be printed either
-        yield lambda: text
-        return
-    with tempfile.TemporaryFile() as sink:
-        os.dup2(sink.fileno(), 2)
+    with _STDERR_LOCK:
+        text = ""
         try:
+            saved = os.dup(2)
+        except OSError:  # no fd 2 to redirect: nothing can be printed either
             yield lambda: text
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            raw = sink.read(4096)
-            text = raw.decode("utf-8", "replace")
-            # OpenCV's own log prefix ("[ WARN:0@0.1] global grfmt_png.cpp:855 ") says nothing
-            text = " ".join(re.sub(r"\[ *WARN:[^\]]*\] *(global +\S+ +)?", "", text).split())
-            if text:
-                log.debug("image decoder said: %s", text)
+            return
+        with tempfile.TemporaryFile() as sink:
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield lambda: text
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                sink.seek(0)
+                raw = sink.read(4096)
+                text = raw.decode("utf-8", "replace")
+                # OpenCV's log prefix ("[ WARN:0@0.1] global grfmt_png.cpp:855 ") says nothing
+                text = " ".join(re.sub(r"\[ *WARN:[^\]]*\] *(global +\S+ +)?", "", text).split())
+                if text:
+                    log.debug("image decoder said: %s", text)
+
+
+#: fd 2 is one per process: threads redirecting it take turns.
+_STDERR_LOCK = threading.Lock()
 
 
 def encode_compressed(
     data: Buffer, fmt: str, image_format: ImageFormat, *, quality: int, where: str
 ) -> tuple[Buffer, str]:
     """(file bytes, extension) of one CompressedImage for ``image_format``."""
+    kept = kept_as_is(data, fmt, image_format)
+    if kept is not None:
+        return kept  # passed through unchanged: no re-encode
+    return _encode_cv(_compressed_to_cv(data, fmt, where=where), image_format, quality, where)
+
+
+def kept_as_is(data: Buffer, fmt: str, image_format: ImageFormat) -> tuple[Buffer, str] | None:
+    """(file bytes, extension) of a CompressedImage whose bytes are written as they are for
+    ``image_format`` (JPEG or PNG data, no conversion asked); None if it must be re-encoded."""
     payload, kind = _compressed_payload(data, fmt)
     if kind is not None and image_format in ("keep", kind):
-        return payload, kind  # passed through unchanged: no re-encode
-    return _encode_cv(_compressed_to_cv(data, fmt, where=where), image_format, quality, where)
+        return payload, kind
+    return None
 
 
 def encode_raw(
@@ -266,4 +308,95 @@ class ImageFiles:
                 view = view[os.write(fd, view) :]
         finally:
             os.close(fd)
+        return self.relative(name)
+
+    def relative(self, name: str) -> str:
+        """The dataset-relative path of the file ``name``."""
         return self._rel + name
+
+    def remove(self, name: str) -> None:
+        """Delete the file ``name`` written before."""
+        os.unlink(self._dir + name)
+
+
+_T = TypeVar("_T")
+
+
+class EncodePool(Generic[_T]):
+    """Runs jobs (encode one image and write its file) on ``workers`` threads, results in
+    the order the jobs were given; with one worker, each job runs in the calling thread
+    when it is given, as a plain loop would.
+
+    At most ``2 * workers`` jobs are queued or running (each holds one frame), so memory
+    stays bounded however fast the caller reads. Use it as a context manager: leaving the
+    block waits for the running jobs (a few milliseconds each) and drops the queued ones,
+    so no thread writes into the output after an error or Ctrl-C has removed it.
+    """
+
+    def __init__(self, workers: int) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._limit = 2 * workers
+        self._pending: deque[Future[_T]] = deque()
+        self._executor = (
+            ThreadPoolExecutor(max_workers=workers, thread_name_prefix="labeltools-encode")
+            if workers > 1
+            else None
+        )
+
+    def submit(self, job: Callable[[], _T]) -> list[_T]:
+        """Give ``job``; return the results of the oldest jobs that had to finish to make
+        room for it (in order), or that have finished already.
+
+        Raises:
+            Whatever a job raised, when its result comes up in order.
+        """
+        if self._executor is None:
+            return [job()]
+        done = []
+        while len(self._pending) >= self._limit:
+            done.append(self._pop())
+        self._pending.append(self._executor.submit(job))
+        while self._pending and self._pending[0].done():
+            done.append(self._pop())
+        return done
+
+    def finish(self) -> list[_T]:
+        """Wait for every job given; return the results not returned yet, in order."""
+        done = []
+        while self._pending:
+            done.append(self._pop())
+        return done
+
+    def _pop(self) -> _T:
+        fut = self._pending.popleft()
+        try:
+            return fut.result()
+        except BaseException:
+            self._pending.clear()  # later jobs: what they do no longer matters
+            raise
+
+    def __enter__(self) -> EncodePool[_T]:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        try:
+            if isinstance(exc, Exception):
+                # The caller failed on a later frame (a damaged message, say): an error of an
+                # earlier job is what a plain loop would have stopped at, so it wins.
+                for fut in self._pending:
+                    if (first := fut.exception()) is not None:
+                        raise first from exc
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Drop the jobs not started, wait for the running ones; no job runs after this."""
+        self._pending.clear()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)

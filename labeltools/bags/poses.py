@@ -8,6 +8,7 @@ checked deserialisation; TF messages are deserialised and filtered to one frame 
 from __future__ import annotations
 
 import logging
+from array import array
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -134,9 +135,11 @@ class PoseCollector:
         self.bag = bag
         self.topic = topic
         self.tf = tf_frames
-        self.stamps: list[int] = []
-        self.logs: list[int] = []
-        self.vals: list[tuple[float, ...]] = []
+        # Packed arrays, not lists: 8 bytes a number instead of a Python object each.
+        self.stamps = array("q")
+        self.logs = array("q")
+        self.vals = array("d")
+        """x, y, z, qw, qx, qy, qz of each pose, one after another."""
         self.frame_id = ""
         self.child = ""
         self.edges: Counter[tuple[str, str]] = Counter()
@@ -156,7 +159,7 @@ class PoseCollector:
             else:
                 self.stamps.append(stamp)
                 self.logs.append(t_log)
-                self.vals.append((px, py, pz, ow, ox, oy, oz))
+                self.vals.extend((px, py, pz, ow, ox, oy, oz))
                 return
         msg = self.bag.deserialize(raw, self.topic)
         if self.topic.msgtype == TF:
@@ -196,7 +199,7 @@ class PoseCollector:
     def _append(self, stamp: int, t_log: int, pos: Any, ori: Any) -> None:
         self.stamps.append(stamp)
         self.logs.append(t_log)
-        self.vals.append(
+        self.vals.extend(
             (
                 float(pos.x),
                 float(pos.y),
@@ -221,12 +224,12 @@ class PoseCollector:
                     f"{self.topic.name}; --tf-frames takes one of: {self._have()}"
                 )
             self.frame_id, self.child = self.tf
-        v = np.asarray(self.vals, dtype=np.float64).reshape(-1, 7)
+        v = np.frombuffer(self.vals, dtype=np.float64).reshape(-1, 7)
         return PoseTrack(
             topic=self.topic.name,
             msgtype=self.topic.msgtype,
-            stamp_ns=np.asarray(self.stamps, dtype=np.int64),
-            log_ns=np.asarray(self.logs, dtype=np.int64),
+            stamp_ns=np.array(self.stamps, dtype=np.int64),
+            log_ns=np.array(self.logs, dtype=np.int64),
             xyz=v[:, :3].copy(),
             q=v[:, 3:].copy(),
             frame_id=self.frame_id,

@@ -11,7 +11,13 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from labeltools._text import counted
-from labeltools.bags.images import DEFAULT_IMAGE_FORMAT, IMAGE_FORMATS, JPEG_QUALITY
+from labeltools.bags.images import (
+    DEFAULT_ENCODE_WORKERS,
+    DEFAULT_IMAGE_FORMAT,
+    IMAGE_FORMATS,
+    JPEG_QUALITY,
+    MAX_ENCODE_WORKERS,
+)
 from labeltools.cli._common import (
     MS_LIMIT,
     Finite,
@@ -382,6 +388,14 @@ MAX_AGE_PENALTY = 1e6
     default=JPEG_QUALITY,
     show_default=True,
     help="Quality when encoding JPEG.",
+)
+@click.option(
+    "--encode-workers",
+    type=click.IntRange(1, MAX_ENCODE_WORKERS),
+    default=DEFAULT_ENCODE_WORKERS,
+    show_default="2, or 1 on a single CPU",  # not the number: the reference stays the same
+    help="Threads that encode and write images while the recording is read (PNG encoding is "
+    "the slow part of raw images). The output is the same for any number.",
 )
 @click.option(
     "--merge",
