@@ -3,12 +3,15 @@
 Every error a user can cause is a :class:`LabeltoolsError`. Messages name the file, the
 record and what to do about it; the CLI prints them as one ``error: ...`` line and exits
 with status 1 (tracebacks only with ``-v``). Nothing in this module imports click.
+Every class is built from its message alone, so it survives pickling to and from worker
+processes (:mod:`labeltools._parallel`); a class that needs more must keep that true.
 """
 
 from __future__ import annotations
 
 __all__ = [
     "BagError",
+    "ClusterError",
     "ConfigError",
     "DependencyError",
     "InputError",
@@ -18,6 +21,7 @@ __all__ = [
     "ParameterError",
     "SchemaError",
     "TrackingError",
+    "WorkerError",
 ]
 
 
@@ -64,3 +68,11 @@ class TrackingError(LabeltoolsError):
 
 class DependencyError(LabeltoolsError):
     """An optional dependency is missing; the message names the extra to install."""
+
+
+class WorkerError(LabeltoolsError):
+    """A worker running a task died (killed, out of memory) or could not be reached."""
+
+
+class ClusterError(WorkerError):
+    """A Dask cluster cannot run tasks: its scheduler is unreachable or no worker joined."""
