@@ -17,6 +17,9 @@ by :func:`atomic_dir` or :func:`atomic_file`, which keep these invariants:
 - INVARIANT: a killed writer leaves at most ``.NAME.XXXXXXXX.tmp`` and ``.NAME.lock``;
   the next writer to the same output removes them (it holds the lock, so their writer
   is gone) and says so.
+- INVARIANT: a run done in parts (:func:`work_dir`) that fails or is killed leaves its work
+  folder ``.NAME.partial_.tmp``: a run with ``resume`` takes it over, any other run to the
+  same output sweeps it like any temporary sibling.
 - INVARIANT: a write that fails (disk full included) leaves nothing at the output.
 """
 
@@ -53,13 +56,24 @@ __all__ = [
     "check_output",
     "claim_output",
     "recognise",
+    "work_dir",
+    "work_path",
     "write_marker",
 ]
 
 log = logging.getLogger(__name__)
 
 OutputKind: TypeAlias = Literal[
-    "dataset", "report", "session", "demo", "export", "poses", "predictions", "schema", "camera"
+    "dataset",
+    "report",
+    "session",
+    "demo",
+    "export",
+    "poses",
+    "predictions",
+    "schema",
+    "camera",
+    "tracks",
 ]
 
 #: The file in every folder output that says labeltools wrote it and what it holds.
@@ -74,6 +88,7 @@ _KIND_NAMES: dict[str, str] = {
     "predictions": "predictions table",
     "schema": "schema file",
     "camera": "camera file (labeltools calibrate)",
+    "tracks": "folder of poses tables (aruco-track of several videos)",
 }
 _FILE_KINDS = frozenset({"poses", "predictions", "schema", "camera"})
 #: A camera file labeltools calibrate wrote says so in its ``generator`` key.
@@ -158,8 +173,17 @@ def _read_json(p: Path) -> object:
 def _legacy_kind(p: Path) -> tuple[str, frozenset[str]] | None:
     """The kind and expected top-level names of a folder written before markers existed."""
     card = _read_json(p / "dataset.json")
-    if (p / "frames.parquet").is_file() and isinstance(card, dict) and "labeltools_version" in card:
-        return "dataset", frozenset({"frames.parquet", "dataset.json", "images", "zones.json"})
+    # The single-file layout, or the parts layout (frames/part-*.parquet, labeltools.parts).
+    if (
+        isinstance(card, dict)
+        and "labeltools_version" in card
+        and (
+            (p / "frames.parquet").is_file()
+            or (card.get("layout") == "parts" and (p / "frames").is_dir())
+        )
+    ):
+        names = {"frames.parquet", "frames", "dataset.json", "images", "zones.json"}
+        return "dataset", frozenset(names)
     session = _read_json(p / "session.json")
     if isinstance(session, dict) and session.get("generator") == "labeltools.synth":
         return "session", frozenset(
@@ -358,10 +382,11 @@ def _release(claim: _Claim) -> None:
     os.close(claim.fd)
 
 
-def _sweep(final: Path) -> None:
-    """Remove temporary siblings of ``final`` left by killed writers (we hold the lock)."""
+def _sweep(final: Path, *, keep: Path | None = None) -> None:
+    """Remove temporary siblings of ``final`` left by killed writers (we hold the lock);
+    ``keep``: the work folder a resumed run takes over."""
     pattern = re.compile(_TMP_RE.format(name=re.escape(final.name)))
-    stale = [c for c in final.parent.iterdir() if pattern.fullmatch(c.name)]
+    stale = [c for c in final.parent.iterdir() if pattern.fullmatch(c.name) and c != keep]
     if not stale:
         return
     size = sum(_size(c) for c in stale)
@@ -431,12 +456,14 @@ def claim_output(
     overwrite: bool = False,
     inputs: Sequence[PathLike] = (),
     kind: OutputKind = "dataset",
+    resume: bool = False,
 ) -> Iterator[Path]:
     """Check ``path`` as an output and hold its lock for the block; yield the resolved path.
 
     Call it around a whole step, so a second writer to the same output is refused at its
     start (naming this one), not at its end. Nested claims of the same path in one process
-    share the lock. Stale temporary outputs of killed runs are removed here.
+    share the lock. Stale temporary outputs of killed runs are removed here, but for the
+    work folder of :func:`work_dir` when ``resume``.
 
     Raises:
         OutputError: the output would be, contain or lie inside an input; another run is
@@ -467,7 +494,7 @@ def claim_output(
     with _claims_guard:
         _claims[final] = claim
     try:
-        _sweep(final)
+        _sweep(final, keep=work_path(final) if resume else None)
         _check_existing(final, overwrite=overwrite, kind=kind)
         yield final
         ok = True
@@ -695,6 +722,65 @@ def atomic_dir(
         finish=lambda tmp: write_marker(tmp, kind),
     ) as tmp:
         yield tmp
+
+
+WORK_TAG = "partial_"
+"""The work folder's tag: eight characters, like a temporary sibling's random part, so the
+sweep of :func:`claim_output` removes a work folder no run resumes."""
+
+
+def work_path(final: Path) -> Path:
+    """The work folder of the output ``final`` (resolved): ``.NAME.partial_.tmp``."""
+    return final.with_name(f".{final.name}.{WORK_TAG}.tmp")
+
+
+@contextlib.contextmanager
+def work_dir(
+    path: PathLike,
+    *,
+    overwrite: bool = False,
+    inputs: Sequence[PathLike] = (),
+    kind: OutputKind = "dataset",
+    resume: bool = False,
+    worth_keeping: Callable[[Path], bool] = lambda folder: False,
+) -> Iterator[tuple[Path, bool]]:
+    """:func:`atomic_dir` for work done in parts that a later run may finish.
+
+    Yields ``(folder, resumed)``. The folder has a fixed name (:func:`work_path`). When the
+    block fails or is interrupted it is removed, unless ``worth_keeping(folder)`` (it holds
+    finished parts): then it is kept so that the next run with ``resume`` takes it over
+    (``resumed`` is then True); any other run to the same output sweeps it, as it sweeps
+    every temporary sibling. A killed run leaves it whatever it holds.
+
+    INVARIANT: a work folder is taken over only by a run given ``resume``, under the lock.
+    """
+    with claim_output(path, overwrite=overwrite, inputs=inputs, kind=kind, resume=resume) as final:
+        tmp = work_path(final)
+        resumed = tmp.is_dir() and not tmp.is_symlink()
+        if not resumed:
+            if tmp.exists() or tmp.is_symlink():
+                _remove(tmp)
+            tmp.mkdir()
+        elif any(tmp.iterdir()):
+            log.warning("resuming the parts left in %s", tmp)
+        try:
+            yield tmp, resumed
+            write_marker(tmp, kind)
+            _commit(tmp, final, overwrite=overwrite, kind=kind)
+        except BaseException as exc:
+            if tmp.exists() and worth_keeping(tmp):
+                log.warning(
+                    "kept the finished parts in %s: run again with --resume to reuse them "
+                    "(any other run to %s removes them)",
+                    tmp,
+                    final.name,
+                )
+            else:
+                _remove(tmp)
+            if _is_write_error(exc, tmp):
+                assert isinstance(exc, OSError)
+                raise _os_error(exc, final) from exc
+            raise
 
 
 @contextlib.contextmanager

@@ -30,6 +30,12 @@ __all__ = ["CONVENTIONS", "Card", "Step", "check_sidecar", "fingerprint", "read_
 
 #: The frames table of a dataset (fingerprints of a dataset folder hash this file).
 FRAMES_NAME = "frames.parquet"
+#: Recordings are big: files over this size are fingerprinted by size, head and tail (where
+#: the ROS1 index and the MCAP summary live) instead of hashed whole.
+RECORDING_FULL_LIMIT = 32 << 20
+#: The folder of a parts-layout dataset's ``part-<sequence>.parquet`` files
+#: (see :mod:`labeltools.parts`).
+PARTS_DIR = "frames"
 
 CONVENTIONS: dict[str, str] = {
     "time": "int64 nanoseconds (Unix epoch where the source has one)",
@@ -85,6 +91,12 @@ class Card:
     camera: OnboardCamera | None = None
     """The onboard camera (intrinsics, mount on the robot), when known; see
     :mod:`labeltools.camera`."""
+    image_root: str | None = None
+    """Where relative image paths resolve, when not in this dataset's folder: the folder of
+    the dataset holding the images (relative to this one, or absolute); see
+    :mod:`labeltools.image_roots`."""
+    image_roots: Mapping[str, str] = field(default_factory=dict)
+    """Named roots of ``@NAME/...`` image paths: name -> absolute folder."""
 
     def with_step(self, step: Step, **changes: Any) -> Card:
         """A copy with ``step`` appended to the provenance (and other fields changed)."""
@@ -101,6 +113,8 @@ class Card:
             "provenance": [s.to_json() for s in self.provenance],
             **({"extra": dict(self.extra)} if self.extra else {}),
             **({"onboard_camera": self.camera.to_json()} if self.camera is not None else {}),
+            **({"image_root": self.image_root} if self.image_root is not None else {}),
+            **({"image_roots": dict(self.image_roots)} if self.image_roots else {}),
         }
         if frames is not None:
             d["counts"] = _counts(frames)
@@ -121,7 +135,34 @@ class Card:
             provenance=tuple(Step.from_json(s) for s in d.get("provenance", [])),
             columns=dict(d.get("columns", {})),
             extra=dict(d.get("extra", {})),
+            **_image_fields(d),
         )
+
+
+def _image_fields(d: Mapping[str, Any]) -> dict[str, Any]:
+    """The card's ``image_root`` and ``image_roots``, checked (see labeltools.image_roots)."""
+    from labeltools.errors import ParameterError
+    from labeltools.image_roots import check_root_name
+
+    out: dict[str, Any] = {}
+    ref = d.get("image_root")
+    if ref is not None:
+        if not isinstance(ref, str) or not ref:
+            raise SchemaError(f"image_root {ref!r} is not a folder path")
+        out["image_root"] = ref
+    roots = d.get("image_roots")
+    if roots is not None:
+        if not isinstance(roots, Mapping) or not all(
+            isinstance(v, str) and v for v in roots.values()
+        ):
+            raise SchemaError(f"image_roots {roots!r} is not an object of name -> folder")
+        try:
+            out["image_roots"] = {
+                check_root_name(k, where="image_roots"): v for k, v in roots.items()
+            }
+        except ParameterError as exc:
+            raise SchemaError(str(exc)) from None
+    return out
 
 
 def _counts(frames: pd.DataFrame) -> dict[str, Any]:
@@ -138,13 +179,20 @@ def fingerprint(path: PathLike, *, full_limit: int = 256 << 20) -> str:
 
     Files up to ``full_limit`` bytes are hashed whole (sha256); larger ones by their size
     plus the first and last 16 MiB (prefix ``partial-sha256:``). A dataset directory is
-    fingerprinted by its ``frames.parquet``; other directories by their sorted listing
-    (names and sizes), or by the fingerprints of their files when there are at most 64.
+    fingerprinted by its ``frames.parquet``, a parts-layout dataset (``frames/`` beside
+    ``dataset.json``) by the names and fingerprints of its sorted part files (prefix
+    ``parts-sha256:``); other directories by their sorted listing (names and sizes), or by
+    the fingerprints of their files when there are at most 64.
     """
     p = Path(path)
     if p.is_dir():
         if (p / FRAMES_NAME).is_file():
             return fingerprint(p / FRAMES_NAME)
+        if (p / PARTS_DIR).is_dir() and (p / "dataset.json").is_file():
+            h = hashlib.sha256()
+            for f in sorted(c for c in (p / PARTS_DIR).iterdir() if c.is_file()):
+                h.update(f"{f.name}\0{fingerprint(f, full_limit=full_limit)}\n".encode())
+            return "parts-sha256:" + h.hexdigest()
         files = sorted(c for c in p.rglob("*") if c.is_file())
         h = hashlib.sha256()
         if len(files) <= 64:  # e.g. a ROS2 bag folder: hash what is inside

@@ -12,15 +12,16 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import logging
 import os
 import shutil
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -33,6 +34,7 @@ from labeltools._typing import PathLike, TableKind, UInt8Array, Units
 from labeltools.card import (
     CONVENTIONS,
     FRAMES_NAME,
+    PARTS_DIR,
     Card,
     Step,
     check_sidecar,
@@ -46,10 +48,14 @@ from labeltools.frames_arrow import (
     check_image_paths,
     is_inside,
 )
+from labeltools.image_roots import ImageRoots, derived_card, image_inputs
+from labeltools.image_roots import link_images as _link_images
 from labeltools.schema import check_version, validate
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from labeltools.parts import PartInfo
 
 __all__ = [
     "CARD_NAME",
@@ -174,9 +180,18 @@ class Dataset:
     frames: pd.DataFrame
     card: Card
     root: Path | None = None
+    root_overrides: Mapping[str, str] = field(default_factory=dict, repr=False)
+    """Image roots given by the reader (``read_dataset(..., image_roots=...)``)."""
 
     def __len__(self) -> int:
         return len(self.frames)
+
+    def image_roots(self) -> ImageRoots:
+        """How this dataset's image paths resolve (:mod:`labeltools.image_roots`)."""
+        c = self.card
+        return ImageRoots.of(
+            self.root, image_root=c.image_root, named=c.image_roots, overrides=self.root_overrides
+        )
 
     @property
     def units(self) -> Units:
@@ -270,9 +285,16 @@ class Dataset:
             f"are {listed}{more}"
         )
 
-    def image_paths(self) -> list[Path]:
-        """Absolute image paths, in frame order."""
-        return [_resolve_image(self.root, p) for p in self.frames["image_path"]]
+    def image_paths(self, *, check: bool = True) -> list[Path]:
+        """Absolute image paths, in frame order, through the card's image roots.
+
+        ``check``: first refuse, in one line, an image root the frames need that is gone.
+        """
+        roots = self.image_roots()
+        rels = self.frames["image_path"].astype(str)
+        if check:
+            roots.check(pa.array(rels.to_numpy(dtype=object), type=pa.string()))
+        return roots.paths(rels)
 
     def iter_images(
         self,
@@ -348,13 +370,6 @@ def _hashable(v: Any) -> bool:
     return True
 
 
-def _resolve_image(root: Path | None, rel: str) -> Path:
-    p = Path(rel)
-    if p.is_absolute() or root is None:
-        return p
-    return (root / p).resolve()
-
-
 def read_image(cv2: Any, path: Path, *, grayscale: bool, frame: str) -> UInt8Array:
     """One image as uint8 (RGB, or grayscale), 16-bit scaled to 8; errors name the frame."""
     if not path.is_file():
@@ -372,18 +387,26 @@ def read_image(cv2: Any, path: Path, *, grayscale: bool, frame: str) -> UInt8Arr
     return np.ascontiguousarray(img)
 
 
-def read_dataset(path: PathLike) -> Dataset:
+def read_dataset(path: PathLike, *, image_roots: Mapping[str, PathLike] | None = None) -> Dataset:
     """Read and validate a dataset directory.
+
+    ``image_roots`` overrides the folders of the card's named image roots on this machine,
+    e.g. ``{"cold": "/mnt/COLD"}`` (see :mod:`labeltools.image_roots`).
 
     Raises:
         InputError: the directory or one of its files is missing or unreadable.
         SchemaError: frames.parquet does not match the schema or its version.
     """
-    src = _open_dataset(path)
-    return Dataset(frames=_to_pandas(src.table), card=src.card, root=src.root)
+    src = _open_dataset(path, image_roots=image_roots)
+    return Dataset(_to_pandas(src.table), src.card, src.root, src.root_overrides)
 
 
-def _open_dataset(path: PathLike, *, with_fingerprint: bool = False) -> DatasetSource:
+def _open_dataset(
+    path: PathLike,
+    *,
+    with_fingerprint: bool = False,
+    image_roots: Mapping[str, PathLike] | None = None,
+) -> DatasetSource:
     """:func:`read_dataset` with the frames kept as the validated Arrow table.
 
     ``with_fingerprint``: also :func:`fingerprint` the dataset, in a thread while the
@@ -400,18 +423,25 @@ def _open_dataset(path: PathLike, *, with_fingerprint: bool = False) -> DatasetS
         )
     frames_path = root / FRAMES_NAME
     card_path = root / CARD_NAME
-    if not frames_path.is_file():
+    if not frames_path.is_file() and not (root / PARTS_DIR).is_dir():
         raise InputError(f"{root} is not a labeltools dataset: {FRAMES_NAME} is missing")
     if not card_path.is_file():
         raise InputError(f"{root} is not a labeltools dataset: {CARD_NAME} is missing")
+    from labeltools.parts import read_layout
+
     fp = Background(fingerprint, root.resolve()) if with_fingerprint else None
-    table = _read_arrow(frames_path, kind="frames")
+    table = read_layout(root, card_path)  # None: the single-file layout
+    if table is None:
+        table = _read_arrow(frames_path, kind="frames")
+    else:
+        frames_path = root / PARTS_DIR
     card = read_card(card_path)
-    check_image_paths(table, frames_path)
+    given = {k: os.fspath(v) for k, v in (image_roots or {}).items()}
+    check_image_paths(table, frames_path, roots=[*card.image_roots, *given])
     for name in SIDECARS:
         if (root / name).exists():
             check_sidecar(root / name)
-    return DatasetSource(table=table, card=card, root=root.resolve(), _fingerprint=fp)
+    return DatasetSource(table, card, root.resolve(), fp, given)
 
 
 class DatasetWriter:
@@ -490,12 +520,6 @@ class DatasetWriter:
 
     def _write(self, table: pa.Table, extra_columns: Sequence[str], card: Card) -> None:
         """Write a validated frames ``table`` and the card."""
-        undocumented = [c for c in extra_columns if c not in card.columns]
-        if undocumented:
-            card = dataclasses.replace(
-                card,
-                columns={**card.columns, **{c: "(undocumented)" for c in undocumented}},
-            )
         prov = json.dumps([s.to_json() for s in card.provenance], sort_keys=True, default=str)
         _write_parquet(
             table,
@@ -503,13 +527,47 @@ class DatasetWriter:
             metadata={_PROVENANCE_KEY.decode(): prov, "labeltools.units": card.units},
         )
         # The counts Card.to_json(frames) adds, taken from Arrow (no pandas copy).
+        self._write_card(card, extra_columns, card_counts(table))
+
+    def _write_card(
+        self,
+        card: Card,
+        extra_columns: Sequence[str],
+        counts: Mapping[str, Any],
+        fields: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Write dataset.json: ``card`` with ``counts`` and ``fields`` (e.g. the layout)."""
+        undocumented = [c for c in extra_columns if c not in card.columns]
+        if undocumented:
+            card = dataclasses.replace(
+                card,
+                columns={**card.columns, **{c: "(undocumented)" for c in undocumented}},
+            )
         card_json = card.to_json()
-        card_json["counts"] = card_counts(table)
+        card_json.update(fields or {})
+        card_json["counts"] = dict(counts)
         card_json["written_utc"] = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
         (self.tmp / CARD_NAME).write_text(
             json.dumps(card_json, indent=2, default=_json_default) + "\n", encoding="utf-8"
         )
         self._done = True
+
+    def finish_parts(
+        self,
+        card: Card,
+        parts: Sequence[PartInfo],
+        *,
+        layout: Literal["parts", "single"] = "parts",
+        allow_empty: bool = False,
+    ) -> None:
+        """Finish from parts (:func:`labeltools.parts.write_part`); see :mod:`labeltools.parts`.
+
+        ``layout="single"`` concatenates them, in order, into frames.parquet (as
+        :meth:`finish` of that table) and removes ``frames/``.
+        """
+        from labeltools.parts import finish_parts
+
+        finish_parts(self, card, parts, layout=layout, allow_empty=allow_empty)
 
 
 def _summary_text(summary: Mapping[str, Any]) -> str:
@@ -573,27 +631,36 @@ def write_dataset(
 
 @contextlib.contextmanager
 def deriving(
-    dataset: PathLike | Dataset, output: PathLike, *, overwrite: bool = False
+    dataset: PathLike | Dataset,
+    output: PathLike,
+    *,
+    overwrite: bool = False,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> Iterator[Dataset]:
     """Claim ``output`` for a step made from ``dataset``, then read and yield the dataset.
 
     The claim (see :func:`labeltools._io.claim_output`) checks the output against the
     input before any work and holds the output's lock until the block ends, so a second
-    run to the same output is refused at its start.
+    run to the same output is refused at its start. The folder whose images the dataset
+    references (its card's ``image_root``) is an input too.
     """
     if isinstance(dataset, Dataset):
-        inputs = [dataset.root] if dataset.root is not None else []
+        inputs = [dataset.root, *image_inputs(dataset.root)] if dataset.root is not None else []
     else:
-        inputs = [Path(dataset)]
+        inputs = [Path(dataset), *image_inputs(dataset)]
     with claim_output(output, overwrite=overwrite, inputs=inputs, kind="dataset"):
-        yield dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+        if isinstance(dataset, Dataset):
+            given = {k: os.fspath(v) for k, v in (image_roots or {}).items()}
+            yield dataclasses.replace(dataset, root_overrides=given) if given else dataset
+        else:
+            yield read_dataset(dataset, image_roots=image_roots)
 
 
-def _missing_image(src: Dataset, frames: pd.DataFrame, rel: str) -> str:
+def _missing_image(folder: Path, frames: pd.DataFrame, rel: str) -> str:
     row = int(np.flatnonzero(frames["image_path"].astype(str).to_numpy() == rel)[0])
     return (
         f"image {rel} of frame {frames['frame_id'].iat[row]} is missing from the dataset "
-        f"{src.root}; restore the file, or drop the frame from frames.parquet and re-run"
+        f"{folder}; restore the file, or drop the frame from frames.parquet and re-run"
     )
 
 
@@ -606,36 +673,33 @@ def write_derived(
     overwrite: bool = False,
     extra_files: Mapping[str, bytes] | None = None,
     progress: Callable[[int], None] | None = None,
+    materialize: bool = False,
 ) -> Path:
     """Write a dataset made from ``src`` by one step (thin, split, split-rooms, ...).
 
-    Images that ``src`` holds under its own ``images/`` are hard-linked into the new
-    dataset (no copy on the same filesystem), so the output is self-contained and can be
-    moved on its own; absolute image paths are kept as they are. ``extra_files`` are
-    written beside frames.parquet (e.g. split-rooms' ``zones.json``); the :data:`SIDECARS`
-    of ``src`` are carried forward.
+    By default the new dataset references the images where they are: its card's
+    ``image_root`` names the folder holding ``src``'s relative image paths (see
+    :mod:`labeltools.image_roots`). With ``materialize`` the images under that folder's
+    ``images/`` are hard-linked (copied across filesystems) into the new dataset, which is
+    then self-contained. Absolute and ``@NAME/`` image paths are kept as they are.
+    ``extra_files`` are written beside frames.parquet (e.g. split-rooms' ``zones.json``);
+    the :data:`SIDECARS` of ``src`` are carried forward.
     """
     reserved = {FRAMES_NAME, CARD_NAME, IMAGES_DIR}
     for name in extra_files or {}:
         if Path(name).name != name or name in reserved or name.startswith("."):
             raise ValueError(f"extra file name {name!r} must be a plain, unreserved file name")
     out = Path(path)
-    card = src.card.with_step(step)
-    inputs = [src.root] if src.root is not None else []
+    paths = pa.array(frames["image_path"].astype(str), type=pa.string())
+    card, link_from = derived_card(
+        src.card.with_step(step), src.image_roots(), paths, out, materialize=materialize
+    )
+    inputs = [src.root, *image_inputs(src.root)] if src.root is not None else []
     with open_writer(out, overwrite=overwrite, inputs=inputs) as w:
-        if src.root is not None:
-            root = src.root
-            paths = pa.array(frames["image_path"].astype(str), type=pa.string())
-            _link_images(
-                w,
-                root,
-                paths,
-                lambda rel: _missing_image(src, frames, rel),
-                progress,
-            )
-            _carry_files(w, root, extra_files)
-        else:
-            _carry_files(w, None, extra_files)
+        if link_from is not None:
+            miss = functools.partial(_missing_image, link_from, frames)
+            _link_images(w, link_from, paths, miss, progress)
+        _carry_files(w, src.root, extra_files)
         w.finish(frames, card)
     return out
 
@@ -650,48 +714,6 @@ def _carry_files(
                 shutil.copy2(root / name, w.tmp / name)
     for name, data in (extra_files or {}).items():
         (w.tmp / name).write_bytes(data)
-
-
-def _link_images(
-    w: DatasetWriter,
-    root: Path,
-    paths: pa.Array | pa.ChunkedArray,
-    missing: Callable[[str], str],
-    progress: Callable[[int], None] | None,
-) -> None:
-    """Hard-link (or copy) every image under ``root/images/`` that ``paths`` name, once."""
-    prefix = IMAGES_DIR + "/"
-    # Frames may share an image (e.g. one image labelled twice): link it once. unique()
-    # keeps the order of first appearance.
-    rels: list[str] = pc.unique(paths.filter(pc.starts_with(paths, prefix))).to_pylist()
-    if not rels:
-        return
-    names = [rel[len(prefix) :] for rel in rels]
-    for name in names:
-        # Only these can climb out of images/; _image_dst holds the message.
-        if ".." in name or "\\" in name or not name.strip("./") or name[0] == "/":
-            w._image_dst(name)
-    dst_root = os.fspath(w.tmp / IMAGES_DIR)
-    for d in sorted({os.path.dirname(name) for name in names}):
-        w._ensure_dir(Path(dst_root, d) if d else Path(dst_root))
-    src_root = os.fspath(root)
-    link = os.link
-    n = len(rels)
-    for i, (rel, name) in enumerate(zip(rels, names, strict=True), 1):
-        s, d = f"{src_root}/{rel}", f"{dst_root}/{name}"
-        try:
-            try:
-                link(s, d)
-                w.linked += 1
-            except FileNotFoundError:
-                raise
-            except OSError:  # another filesystem, or no hard links: copy
-                shutil.copy2(s, d)
-                w.copied += 1
-        except FileNotFoundError:
-            raise InputError(missing(rel)) from None
-        if progress is not None and (i % 1000 == 0 or i == n):
-            progress(i % 1000 or 1000)  # click's bar takes increments
 
 
 # ----------------------------------------------------------------------------- Arrow steps
@@ -709,10 +731,18 @@ class DatasetSource:
     card: Card
     root: Path
     _fingerprint: Background | None = None
+    root_overrides: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def units(self) -> Units:
         return self.card.units
+
+    def image_roots(self) -> ImageRoots:
+        """How this dataset's image paths resolve (:mod:`labeltools.image_roots`)."""
+        c = self.card
+        return ImageRoots.of(
+            self.root, image_root=c.image_root, named=c.image_roots, overrides=self.root_overrides
+        )
 
     def fingerprint(self) -> str:
         """:func:`fingerprint` of the dataset folder (computed while it was read)."""
@@ -731,15 +761,20 @@ class DatasetSource:
 
 @contextlib.contextmanager
 def deriving_source(
-    dataset: PathLike | Dataset, output: PathLike, *, overwrite: bool = False
+    dataset: PathLike | Dataset,
+    output: PathLike,
+    *,
+    overwrite: bool = False,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> Iterator[Dataset | DatasetSource]:
     """:func:`deriving`, yielding a :class:`DatasetSource` when ``dataset`` is a folder."""
     if isinstance(dataset, Dataset):
-        with deriving(dataset, output, overwrite=overwrite) as ds:
+        with deriving(dataset, output, overwrite=overwrite, image_roots=image_roots) as ds:
             yield ds
         return
-    with claim_output(output, overwrite=overwrite, inputs=[Path(dataset)], kind="dataset"):
-        yield _open_dataset(dataset, with_fingerprint=True)
+    inputs = [Path(dataset), *image_inputs(dataset)]
+    with claim_output(output, overwrite=overwrite, inputs=inputs, kind="dataset"):
+        yield _open_dataset(dataset, with_fingerprint=True, image_roots=image_roots)
 
 
 def _derived_table(
@@ -799,6 +834,7 @@ def write_derived_table(
     step: Step,
     replace: Mapping[str, pa.Array] | None = None,
     overwrite: bool = False,
+    materialize: bool = False,
 ) -> Path:
     """:func:`write_derived` for a :class:`DatasetSource`: rows ``keep``, ``replace`` columns set.
 
@@ -806,16 +842,15 @@ def write_derived_table(
     same rows as a DataFrame.
     """
     out = Path(path)
-    card = src.card.with_step(step)
     table = _derived_table(src.table, keep, replace or {})
-    with open_writer(out, overwrite=overwrite, inputs=[src.root]) as w:
-        _link_images(
-            w,
-            src.root,
-            table.column("image_path"),
-            lambda rel: _missing_image_arrow(src, table, rel),
-            None,
-        )
+    paths = table.column("image_path")
+    card, link_from = derived_card(
+        src.card.with_step(step), src.image_roots(), paths, out, materialize=materialize
+    )
+    with open_writer(out, overwrite=overwrite, inputs=[src.root, *image_inputs(src.root)]) as w:
+        if link_from is not None:
+            miss = functools.partial(_missing_arrow, link_from, table)
+            _link_images(w, link_from, paths, miss, None)
         _carry_files(w, src.root, None)
         if table.num_rows == 0:
             w.finish(table, card)  # raises: nothing kept
@@ -826,9 +861,9 @@ def write_derived_table(
     return out
 
 
-def _missing_image_arrow(src: DatasetSource, table: pa.Table, rel: str) -> str:
+def _missing_arrow(folder: Path, table: pa.Table, rel: str) -> str:
     row = int(pc.index(table.column("image_path"), rel).as_py())
     return (
         f"image {rel} of frame {table.column('frame_id')[row].as_py()} is missing from the "
-        f"dataset {src.root}; restore the file, or drop the frame from frames.parquet and re-run"
+        f"dataset {folder}; restore the file, or drop the frame from frames.parquet and re-run"
     )

@@ -6,7 +6,7 @@ counts, and the fingerprint computed beside a read.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -16,7 +16,14 @@ import pyarrow.compute as pc
 
 from labeltools.errors import SchemaError
 
-__all__ = ["Background", "bytes_hold", "card_counts", "check_image_paths", "is_inside"]
+__all__ = [
+    "Background",
+    "bytes_found",
+    "bytes_hold",
+    "card_counts",
+    "check_image_paths",
+    "is_inside",
+]
 
 
 def is_inside(rel: str) -> bool:
@@ -56,11 +63,23 @@ class Background:
         return self._out[0]
 
 
-def check_image_paths(table: pa.Table, frames_path: Path) -> None:
-    """Refuse relative image paths that climb out of the dataset root (``../``)."""
+def check_image_paths(
+    table: pa.Table, frames_path: Path, *, roots: Iterable[str] | None = None
+) -> None:
+    """Refuse relative image paths that climb out of the dataset root (``../``).
+
+    ``roots``: the names of the image roots the card (or the reader) defines; ``@NAME/...``
+    paths must name one of them and stay inside it (:mod:`labeltools.image_roots`).
+    """
     paths = table.column("image_path")
-    # Only paths holding '..' or a backslash can climb out; look at those one by one.
-    if not bytes_hold(paths, (b"..", b"\\")):
+    # One pass over the bytes: only paths holding '..' or a backslash can climb out, only
+    # paths holding '@' can name a root; look closer only at what is there.
+    found = bytes_found(paths, (b"..", b"\\", b"@"))
+    if b"@" in found:
+        from labeltools.image_roots import check_named_paths
+
+        check_named_paths(paths, table.column("frame_id"), source=frames_path, names=roots or ())
+    if not found & {b"..", b"\\"}:
         return
     suspect = pc.or_(
         pc.match_substring(paths, ".."), pc.match_substring(paths, "\\")
@@ -84,6 +103,15 @@ def bytes_hold(col: pa.ChunkedArray, needles: Sequence[bytes]) -> bool:
     Searches the bytes of each chunk's values at once (a needle spanning two values can
     only give a false True, which the caller checks row by row).
     """
+    return bool(bytes_found(col, needles, first=True))
+
+
+def bytes_found(
+    col: pa.ChunkedArray, needles: Sequence[bytes], *, first: bool = False
+) -> set[bytes]:
+    """The ``needles`` the string data of ``col`` may hold (see :func:`bytes_hold`);
+    ``first``: stop at the first found."""
+    found: set[bytes] = set()
     for chunk in col.chunks:
         _, offsets, data = chunk.buffers()
         if data is None or len(chunk) == 0:
@@ -92,9 +120,10 @@ def bytes_hold(col: pa.ChunkedArray, needles: Sequence[bytes]) -> bool:
         off = np.frombuffer(offsets, dtype=width)
         start, end = int(off[chunk.offset]), int(off[chunk.offset + len(chunk)])
         raw = data[start:end].to_pybytes()
-        if any(n in raw for n in needles):
-            return True
-    return False
+        found.update(n for n in needles if n in raw)
+        if found and (first or len(found) == len(needles)):
+            break
+    return found
 
 
 def card_counts(table: pa.Table) -> dict[str, Any]:

@@ -728,11 +728,15 @@ def split_dataset(
     stratify: str | None = None,
     seed: int = 0,
     overwrite: bool = False,
+    materialize: bool = False,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> tuple[Path, SplitReport]:
     """Split a dataset directory into a new one (the ``labeltools split`` step).
 
     With ``folds`` the ``fold`` column is filled (``test``/``val`` ignored), otherwise the
-    ``split`` column. Returns the output path and the report (recorded in the card).
+    ``split`` column. The output references the input's images unless ``materialize``
+    (see :func:`labeltools.dataset.write_derived`); ``image_roots`` overrides the input's
+    named image roots. Returns the output path and the report (recorded in the card).
     """
     import pyarrow as pa
 
@@ -745,7 +749,7 @@ def split_dataset(
         write_derived_table,
     )
 
-    with deriving_source(dataset, output, overwrite=overwrite) as src:
+    with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         if isinstance(src, Dataset):
             frames = src.frames
         else:
@@ -790,7 +794,12 @@ def split_dataset(
         step = Step(step="split", parameters=params, inputs=inputs, summary=rep.to_json())
         if isinstance(src, Dataset):
             out = write_derived(
-                src, result.apply(src.frames), output, step=step, overwrite=overwrite
+                src,
+                result.apply(src.frames),
+                output,
+                step=step,
+                overwrite=overwrite,
+                materialize=materialize,
             )
         else:
             kept = result.values[result.keep]
@@ -805,6 +814,7 @@ def split_dataset(
                 step=step,
                 replace={result.report.column: column},
                 overwrite=overwrite,
+                materialize=materialize,
             )
     log.info("%s", rep.summary())
     return out, rep

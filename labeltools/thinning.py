@@ -489,11 +489,16 @@ def thin_dataset(
     by_sequence: bool = False,
     seed: int | None = None,
     overwrite: bool = False,
+    materialize: bool = False,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> tuple[Path, ThinReport]:
     """Thin a dataset directory into a new one (the ``labeltools thin`` step).
 
     The card of the output records the step with its parameters (the cell actually used
-    included) and the report. Returns the output path and the report.
+    included) and the report. The output references the input's images (its card's
+    ``image_root``) unless ``materialize``, which hard-links them into it;
+    ``image_roots`` overrides the input's named image roots (see
+    :func:`labeltools.dataset.write_derived`). Returns the output path and the report.
     """
     from labeltools.dataset import (
         Dataset,
@@ -504,7 +509,7 @@ def thin_dataset(
         write_derived_table,
     )
 
-    with deriving_source(dataset, output, overwrite=overwrite) as src:
+    with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         # A folder is read as Arrow: the kernel gets only the columns it reads, and the
         # kept rows are written from Arrow (the same bytes as through pandas).
         cols = ["x", "y", "yaw", "timestamp_ns", *(["sequence"] if by_sequence else [])]
@@ -534,9 +539,16 @@ def thin_dataset(
         step = Step(step="thin", parameters=params, inputs=inputs, summary=rep.to_json())
         if isinstance(src, Dataset):
             out = write_derived(
-                src, result.apply(src.frames), output, step=step, overwrite=overwrite
+                src,
+                result.apply(src.frames),
+                output,
+                step=step,
+                overwrite=overwrite,
+                materialize=materialize,
             )
         else:
-            out = write_derived_table(src, result.keep, output, step=step, overwrite=overwrite)
+            out = write_derived_table(
+                src, result.keep, output, step=step, overwrite=overwrite, materialize=materialize
+            )
     log.info("%s", rep.summary())
     return out, rep

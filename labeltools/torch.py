@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
+import pyarrow as pa
 
 from labeltools._typing import PathLike, UInt8Array
 from labeltools.dataset import SPLIT_NAMES, Dataset, read_dataset, value_counts
@@ -162,8 +163,13 @@ class PoseDataset:
         # Fixed-width byte strings, not Python str objects: DataLoader workers forked from
         # this process then share these pages instead of copying every object they touch
         # (reference counts are written on read).
-        self._root = os.fsencode(self.dataset.root) if self.dataset.root is not None else b""
-        self._paths = np.asarray([os.fsencode(str(p)) for p in frames["image_path"]], dtype=bytes)
+        # Resolved through the card's image roots (a derived dataset's image_root, named
+        # roots): one clear error now if a root is gone, not one per sample in a worker.
+        roots = self.dataset.image_roots()
+        roots.check(pa.array(frames["image_path"].astype(str).to_numpy(dtype=object), pa.string()))
+        self._root = b""
+        files = roots.paths(frames["image_path"].astype(str), resolve=False)
+        self._paths = np.asarray([os.fsencode(p) for p in files], dtype=bytes)
         self._ids = np.asarray([str(v).encode() for v in frames["frame_id"]], dtype=bytes)
 
     def __len__(self) -> int:

@@ -3,7 +3,8 @@
 :func:`validate_dataset` never stops at the first problem: it reads what it can and
 returns a :class:`ValidationReport` listing every problem found, grouped by check:
 
-- ``dataset``: schema and versions of ``frames.parquet`` (Parquet metadata) and
+- ``dataset``: schema and versions of ``frames.parquet`` (or of each part of a parts
+  dataset, see :mod:`labeltools.parts`: rows and sha256 as the card lists them) and
   ``dataset.json`` (the card), and the sidecars (``zones.json``), as
   :func:`labeltools.read_dataset` checks them; ``card-counts``: the card's frame count
   disagrees with ``frames.parquet`` (one of them was edited by hand);
@@ -41,6 +42,8 @@ from labeltools.errors import InputError, LabeltoolsError, ParameterError
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from labeltools.image_roots import ImageRoots
 
 __all__ = [
     "ImageCheck",
@@ -136,6 +139,9 @@ class ValidationReport:
     seconds: float
     counts: Mapping[str, int] = field(default_factory=dict)
     """Check -> number of problems of that check."""
+    image_folders: tuple[str, ...] = ()
+    """Where images were looked for: the image folder (with its card's ``image_root``),
+    then ``NAME=PATH`` of each named image root."""
 
     @property
     def ok(self) -> bool:
@@ -183,6 +189,10 @@ class ValidationReport:
         out.append(
             f"images: {self.images_checked:,} {how}" + (f"; sizes {sizes}{more}" if sizes else "")
         )
+        if self.image_folders and (
+            len(self.image_folders) > 1 or "image_root" in self.image_folders[0]
+        ):
+            out.append("images looked for in: " + "; ".join(self.image_folders))
         if self.sidecars:
             out.append("sidecars: " + ", ".join(self.sidecars))
         if self.per_split:
@@ -203,6 +213,7 @@ class ValidationReport:
             "per_split": dict(self.per_split),
             "unsplit": self.unsplit,
             "sidecars": list(self.sidecars),
+            "image_folders": list(self.image_folders),
             "leakage": self.leakage.to_json() if self.leakage else None,
             "counts": dict(self.counts),
             "problems": [p.to_json() for p in self.problems],
@@ -451,8 +462,13 @@ def validate_dataset(
     min_gap_s: float | None = None,
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> ValidationReport:
     """Check a dataset directory and return every problem found (see the module doc).
+
+    Images are looked for where the card's image roots say (its ``image_root``, the
+    dataset it references; its named ``image_roots``, which ``image_roots`` overrides);
+    a root that is gone is one ``image-missing`` problem naming it.
 
     Args:
         path: the dataset directory.
@@ -481,10 +497,12 @@ def validate_dataset(
     found = _Collector()
     frames: pd.DataFrame | None = None
     read_ok = False
+    roots = None
     try:
-        ds = read_dataset(root)
+        ds = read_dataset(root, image_roots=image_roots)
         frames = ds.frames
         read_ok = True
+        roots = ds.image_roots()
     except LabeltoolsError as exc:
         found.add("dataset", str(exc))
         frames = _raw_frames(root / FRAMES_NAME)
@@ -497,20 +515,26 @@ def validate_dataset(
     sizes: Counter[str] = Counter()
     checked = 0
     leak: Leakage | None = None
+    folders: tuple[str, ...] = ()
     if frames is not None and {"frame_id", "image_path"} <= set(frames.columns):
         ids = frames["frame_id"].astype(str).to_numpy()
         rels = frames["image_path"].astype(str).tolist()
-        paths = _image_paths(root, rels)
-        checked = _check_images(
-            paths,
-            rels,
-            ids,
-            full=full,
-            workers=workers,
-            found=found,
-            sizes=sizes,
-            progress=progress,
-        )
+        paths = _image_paths(root, rels) if roots is None else roots.paths(rels, resolve=False)
+        gone = _missing_root(roots, rels, found)
+        if roots is not None:
+            folders = _folders(roots)
+        if not gone:
+            checked = _check_images(
+                paths,
+                rels,
+                ids,
+                full=full,
+                workers=workers,
+                found=found,
+                sizes=sizes,
+                progress=progress,
+                shown=roots is not None and (roots.image_root is not None or bool(folders[1:])),
+            )
         if "split" in frames.columns:
             per_split, unsplit = _check_splits(frames, ids, paths, found)
             if per_split:
@@ -542,7 +566,29 @@ def validate_dataset(
         problems=tuple(problems),
         seconds=time.perf_counter() - started,
         counts={c: counts[c] for c in CHECKS if counts[c]},
+        image_folders=folders,
     )
+
+
+def _missing_root(roots: ImageRoots | None, rels: list[str], found: _Collector) -> bool:
+    """Add the one problem of an image root that is gone (every image would be missing)."""
+    import pyarrow as pa
+
+    if roots is None:
+        return False
+    try:
+        roots.check(pa.array(rels, type=pa.string()))
+    except LabeltoolsError as exc:
+        found.add("image-missing", str(exc))
+        return True
+    return False
+
+
+def _folders(roots: ImageRoots) -> tuple[str, ...]:
+    """Where the images are looked for: the image folder, then ``NAME=PATH`` per root."""
+    ref = f" (image_root {roots.image_root!r})" if roots.image_root is not None else ""
+    named = [f"{n}={p}" for n, p in roots.effective_named().items()]
+    return (f"{roots.base}{ref}", *named)
 
 
 def _raw_frames(path: Path) -> pd.DataFrame | None:
@@ -550,6 +596,10 @@ def _raw_frames(path: Path) -> pd.DataFrame | None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from labeltools.card import PARTS_DIR
+
+    if not path.exists() and (path.parent / PARTS_DIR).is_dir():
+        path = path.parent / PARTS_DIR  # the parts layout (labeltools.parts): every part
     try:
         df: pd.DataFrame = pq.read_table(path).to_pandas()
     except (OSError, pa.ArrowException, ValueError):
@@ -608,7 +658,10 @@ def _check_images(
     found: _Collector,
     sizes: Counter[str],
     progress: Callable[[int], None] | None,
+    shown: bool = False,
 ) -> int:
+    """Check ``paths``; ``shown``: name the file looked at in each problem (images kept
+    outside the dataset folder)."""
     check = decode_image if full else _header_or_decode
     n_workers = workers or min(8, os.cpu_count() or 1)
     step = 256
@@ -622,7 +675,8 @@ def _check_images(
                     continue
                 rel = _shown(Path(rels[i]))
                 kind: Check = "image-missing" if res.reason == "does not exist" else "image-corrupt"
-                found.add(kind, f"{rel} (frame {ids[i]}) {res.reason}", str(ids[i]))
+                at = f", looked for at {_shown(paths[i])}" if shown else ""
+                found.add(kind, f"{rel} (frame {ids[i]}{at}) {res.reason}", str(ids[i]))
             done += len(chunk)
             if progress is not None:
                 progress(len(chunk))

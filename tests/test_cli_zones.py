@@ -106,10 +106,10 @@ def test_split_rooms_end_to_end(rooms_ds: Path, tmp_path: Path) -> None:
     assert last["summary"]["rooms"]["corridor"]["k"] == 4
     assert last["inputs"]["dataset"].startswith("sha256:")
     assert card["counts"]["per_zone"]
-    # Images are linked into the new dataset; the input is untouched.
+    # Images are referenced where they are (no link); the input is untouched.
     first = ds.frames["image_path"].iat[0]
-    assert (out / first).is_file()
-    assert (out / first).stat().st_ino == (rooms_ds / first).stat().st_ino
+    assert not (out / "images").exists() and card["image_root"] == str(rooms_ds.resolve())
+    assert read_dataset(out).image_paths()[0] == (rooms_ds / first).resolve()
     assert sorted(p.name for p in rooms_ds.iterdir()) == before
 
 

@@ -241,7 +241,9 @@ def test_load_images_missing_and_corrupt_named(tmp_path: Path) -> None:
 def test_write_derived_links_images_and_appends_provenance(tmp_path: Path) -> None:
     src = lt.read_dataset(make_dataset(tmp_path / "ds", n=6))
     keep = src.frames.iloc[::2].reset_index(drop=True)
-    out = write_derived(src, keep, tmp_path / "out", step=Step("thin", {"threshold": 1}))
+    out = write_derived(
+        src, keep, tmp_path / "out", step=Step("thin", {"threshold": 1}), materialize=True
+    )
     ds2 = lt.read_dataset(out)
     assert len(ds2) == 3
     assert [s.step for s in ds2.card.provenance] == ["factory", "thin"]

@@ -39,7 +39,7 @@ def final(tmp_path_factory: pytest.TempPathFactory) -> Path:
     src = read_dataset(make_dataset(base / "raw", n=30))
     frames = src.frames.copy()
     frames["split"] = SPLITS
-    return write_derived(src, frames, base / "final", step=Step("test-split", {}))
+    return write_derived(src, frames, base / "final", step=Step("test-split", {}), materialize=True)
 
 
 def _rgb(path: Path) -> np.ndarray:
@@ -190,7 +190,7 @@ def test_cli_refuses_bad_inputs_with_one_line(final: Path, tmp_path: Path) -> No
     assert code == 2 and "not a finite number" in stderr
     broken = tmp_path / "broken"
     src = read_dataset(final)
-    write_derived(src, src.frames, broken, step=Step("copy", {}))
+    write_derived(src, src.frames, broken, step=Step("copy", {}), materialize=True)
     (broken / src.frames["image_path"].iat[3]).unlink()
     bad = broken / src.frames["image_path"].iat[5]
     bad.unlink()  # a hard link to the fixture's image: never write through it

@@ -42,7 +42,7 @@ def final(tmp_path_factory: pytest.TempPathFactory) -> Path:
     frames["split"] = SPLITS
     frames["room"] = ["A"] * 15 + ["B"] * 15
     frames["zone"] = np.arange(30, dtype=np.int32) % 3
-    return write_derived(src, frames, base / "final", step=Step("test-split", {}))
+    return write_derived(src, frames, base / "final", step=Step("test-split", {}), materialize=True)
 
 
 def test_webdataset_reads_every_sample_back(final: Path, tmp_path: Path) -> None:

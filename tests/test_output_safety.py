@@ -373,7 +373,7 @@ def test_disk_full_on_a_real_small_filesystem(ds: Path, tmp_path: Path) -> None:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
     try:
         big = make_dataset(tmp_path / "big", n=10, size=(160, 120))
-        code, _, err = run_cli("thin", big, "--threshold", "5", "-o", mnt / "out")
+        code, _, err = run_cli("thin", big, "--threshold", "5", "--materialize", "-o", mnt / "out")
         assert code == 1, err
         assert err.count("error:") == 1 and "no space left" in err
         assert list(mnt.iterdir()) == []

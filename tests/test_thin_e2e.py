@@ -95,13 +95,16 @@ def test_folder_path_matches_the_pandas_path(
     fn: Any = thin_dataset if step == "thin" else split_dataset
     src = sources[source]
     ref, new = tmp_path / "ref", tmp_path / "new"
+    kwargs = {**kwargs, "materialize": True}
     _, rep_ref = fn(read_dataset(src), ref, **kwargs)  # in memory: the pandas path
     _, rep_new = fn(src, new, **kwargs)  # a folder: read and written as Arrow
     assert rep_new == rep_ref
     _same(ref, new)
     # Images are hard-linked (they share their bytes with the source).
     img = next((new / "images").rglob("*.png"))
-    assert os.path.samefile(img, src / img.relative_to(new))
+    # (the "split" source references plain's images: they are linked from there)
+    held = read_dataset(src).image_roots().resolve(str(img.relative_to(new)))
+    assert os.path.samefile(img, held)
     assert read_dataset(new).frames.equals(read_dataset(ref).frames)
 
 
@@ -123,7 +126,7 @@ def test_missing_image_named_as_on_the_pandas_path(
     messages = []
     for i, given in enumerate((read_dataset(src), src)):
         with pytest.raises(InputError, match="images/run02/007.png of frame run02-") as exc:
-            split_dataset(given, tmp_path / f"out{i}", by="sequence")
+            split_dataset(given, tmp_path / f"out{i}", by="sequence", materialize=True)
         messages.append(str(exc.value))
         assert not (tmp_path / f"out{i}").exists()
     assert messages[0] == messages[1]

@@ -41,7 +41,7 @@ def clean(tmp_path_factory: pytest.TempPathFactory) -> Path:
     src = read_dataset(make_dataset(base / "raw", n=30))
     frames = src.frames.copy()
     frames["split"] = SPLITS
-    return write_derived(src, frames, base / "final", step=Step("test-split", {}))
+    return write_derived(src, frames, base / "final", step=Step("test-split", {}), materialize=True)
 
 
 @pytest.fixture

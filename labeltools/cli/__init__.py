@@ -40,6 +40,7 @@ COMMANDS: dict[str, str] = {
     "markers": "markers:markers",
     "arena": "markers:arena_group",
     "calibrate": "calibrate:calibrate",
+    "merge": "merge:merge",
 }
 
 

@@ -90,6 +90,44 @@ onboard_camera_option = click.option(
 )
 
 
+def _image_roots(
+    ctx: click.Context, param: click.Parameter, value: tuple[str, ...]
+) -> dict[str, str]:
+    from labeltools.errors import ParameterError
+    from labeltools.image_roots import parse_image_root_options
+
+    try:
+        return parse_image_root_options(value)
+    except ParameterError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
+def image_root_option(help: str) -> Callable[[F], F]:
+    """``--image-root NAME=PATH`` (repeatable), given to the command as ``image_roots``."""
+    return click.option(
+        "--image-root",
+        "image_roots",
+        multiple=True,
+        metavar="NAME=PATH",
+        callback=_image_roots,
+        help=help,
+    )
+
+
+#: The help of ``--image-root`` on the commands that read a dataset's images.
+READ_ROOT_HELP = (
+    "Where the named image root NAME of the dataset's card (@NAME/... image paths) is on "
+    "this machine, e.g. cold=/mnt/COLD; repeatable; also LABELTOOLS_IMAGE_ROOT_<NAME>=PATH."
+)
+
+materialize_option = click.option(
+    "--materialize",
+    is_flag=True,
+    help="Hard-link (copy across filesystems) the input's images into the output, so it "
+    "holds its own; default: reference them where they are (the card's image_root).",
+)
+
+
 def overwrite_option(f: F) -> F:
     return click.option(
         "--overwrite", is_flag=True, help="Replace the output if it exists (atomically)."

@@ -8,7 +8,16 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from labeltools.cli._common import F, finite, output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import (
+    READ_ROOT_HELP,
+    F,
+    finite,
+    image_root_option,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -53,13 +62,15 @@ def export_group() -> None:
     """
 
 
-def _read(dataset: str, output: str, overwrite: bool) -> Dataset:
+def _read(
+    dataset: str, output: str, overwrite: bool, image_roots: dict[str, str] | None = None
+) -> Dataset:
     from labeltools._io import check_output
     from labeltools.dataset import read_dataset
 
     # Refuse a bad output before reading (and stat-ing) a big dataset.
     check_output(output, overwrite=overwrite, inputs=[dataset], kind="export")
-    return read_dataset(dataset)
+    return read_dataset(dataset, image_roots=image_roots)
 
 
 def _export(
@@ -70,10 +81,11 @@ def _export(
     label: str,
     max_shard_mb: float,
     overwrite: bool,
+    image_roots: dict[str, str] | None = None,
     **options: Any,
 ) -> None:
     """Run ``exporter`` on DATASET with a progress bar, then show its report."""
-    ds = _read(dataset, output, overwrite)
+    ds = _read(dataset, output, overwrite, image_roots)
     with progress(len(ds), label) as update:
         _, report = exporter(
             ds,
@@ -92,8 +104,15 @@ def _export(
 @shard_mb_option
 @unsplit_option
 @overwrite_option
+@image_root_option(READ_ROOT_HELP)
 def hf(
-    *, dataset: str, output: str, max_shard_mb: float, unsplit_as: str | None, overwrite: bool
+    *,
+    dataset: str,
+    output: str,
+    max_shard_mb: float,
+    unsplit_as: str | None,
+    overwrite: bool,
+    image_roots: dict[str, str],
 ) -> None:
     """Hugging Face layout: data/<split>-00000-of-000NN.parquet + README.md.
 
@@ -115,6 +134,7 @@ def hf(
         label="Writing Parquet shards",
         max_shard_mb=max_shard_mb,
         overwrite=overwrite,
+        image_roots=image_roots,
         unsplit_as=unsplit_as,
     )
 
@@ -130,6 +150,7 @@ def hf(
 )
 @unsplit_option
 @overwrite_option
+@image_root_option(READ_ROOT_HELP)
 def webdataset(
     *,
     dataset: str,
@@ -138,6 +159,7 @@ def webdataset(
     max_shard_frames: int | None,
     unsplit_as: str | None,
     overwrite: bool,
+    image_roots: dict[str, str],
 ) -> None:
     """WebDataset tar shards: <split>-000000.tar, each sample <key>.png + <key>.json.
 
@@ -157,6 +179,7 @@ def webdataset(
         label="Writing tar shards",
         max_shard_mb=max_shard_mb,
         overwrite=overwrite,
+        image_roots=image_roots,
         max_shard_frames=max_shard_frames,
         unsplit_as=unsplit_as,
     )
@@ -190,6 +213,7 @@ def _split_export(f: F) -> F:
             unsplit_option,
             copy_option,
             overwrite_option,
+            image_root_option(READ_ROOT_HELP),
         )
     ):
         f = option(f)
@@ -202,10 +226,11 @@ def _export_poses(
     output: str,
     *,
     overwrite: bool,
+    image_roots: dict[str, str] | None = None,
     **options: Any,
 ) -> None:
     """Run a visual-localisation ``exporter`` with a progress bar, then show its report."""
-    ds = _read(dataset, output, overwrite)
+    ds = _read(dataset, output, overwrite, image_roots)
     with progress(len(ds), "Writing poses and images") as update:
         _, report = exporter(ds, output, overwrite=overwrite, progress=update, **options)
     report_done(report, wrote=output)
@@ -259,8 +284,15 @@ def sevenscenes(*, dataset: str, output: str, **options: Any) -> None:
 )
 @camera_option
 @overwrite_option
+@image_root_option(READ_ROOT_HELP)
 def tum(
-    *, dataset: str, output: str, pose: str, onboard_camera: str | None, overwrite: bool
+    *,
+    dataset: str,
+    output: str,
+    pose: str,
+    onboard_camera: str | None,
+    overwrite: bool,
+    image_roots: dict[str, str],
 ) -> None:
     """TUM trajectories: <sequence>.txt with `timestamp tx ty tz qx qy qz qw` lines.
 
@@ -276,7 +308,13 @@ def tum(
     from labeltools.exports.tum import export_tum
 
     _export_poses(
-        export_tum, dataset, output, overwrite=overwrite, pose=pose, onboard_camera=onboard_camera
+        export_tum,
+        dataset,
+        output,
+        overwrite=overwrite,
+        image_roots=image_roots,
+        pose=pose,
+        onboard_camera=onboard_camera,
     )
 
 

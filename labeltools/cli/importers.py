@@ -8,10 +8,23 @@ from typing import Any
 
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import (
+    finite,
+    image_root_option,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 from labeltools.importers import CambridgeOptions, ColdOptions, ImportReport
 
 _SKIP_HELP = "Skip malformed lines and report them, instead of failing on the first."
+_ROOT_HELP = (
+    "Store the image paths under PATH relative to the named root NAME (@NAME/...), recorded "
+    "in the card, so that the dataset reads on a machine that mounts the tree elsewhere "
+    "(there: --image-root NAME=PATH or LABELTOOLS_IMAGE_ROOT_<NAME>); repeatable. Default: "
+    "absolute paths."
+)
 
 # Input folders are checked by the importers, not by click: their messages say what a
 # sequence or scene folder must hold, and a bad input is one `error:` line with exit 1.
@@ -32,7 +45,8 @@ def import_group() -> None:
 
     Poses and labels are read exactly as the dataset defines them and converted to the
     labeltools conventions (docs/datasets/). Images stay where they are: image_path holds
-    absolute paths into the tree.
+    absolute paths into the tree, or, with --image-root NAME=PATH, paths relative to that
+    named root (@NAME/...), portable to a machine that mounts the tree elsewhere.
 
     \b
     Example:
@@ -68,6 +82,7 @@ def import_group() -> None:
 @click.option("--require-images", is_flag=True, help="Fail if a listed image is missing on disk.")
 @click.option("--skip-bad-lines", is_flag=True, help=_SKIP_HELP)
 @click.option("--name", help="Dataset name for the card (default: from the sequences).")
+@image_root_option(_ROOT_HELP)
 def cold(
     seqdirs: tuple[str, ...],
     output: str,
@@ -119,6 +134,7 @@ def cold(
 )
 @click.option("--skip-bad-lines", is_flag=True, help=_SKIP_HELP)
 @click.option("--name", help="Dataset name for the card (default: from the scene).")
+@image_root_option(_ROOT_HELP)
 def cambridge(scenedir: str, output: str, **options: Any) -> None:
     """Import a Cambridge Landmarks scene (dataset_train.txt / dataset_test.txt).
 
@@ -141,6 +157,7 @@ def cambridge(scenedir: str, output: str, **options: Any) -> None:
 @click.option("--require-images", is_flag=True, help="Fail if a pose has no .color.png next to it.")
 @click.option("--skip-bad-lines", is_flag=True, help=_SKIP_HELP)
 @click.option("--name", help="Dataset name for the card (default: from the scene).")
+@image_root_option(_ROOT_HELP)
 def sevenscenes(scenedir: str, output: str, **options: Any) -> None:
     """Import a 7-Scenes scene (seq-XX/frame-XXXXXX.pose.txt, TrainSplit/TestSplit.txt).
 

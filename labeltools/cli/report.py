@@ -6,7 +6,14 @@ from typing import Any
 
 import click
 
-from labeltools.cli._common import output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import (
+    READ_ROOT_HELP,
+    image_root_option,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 from labeltools.report.result import ReportOptions
 
 _DEFAULTS = ReportOptions()
@@ -38,12 +45,14 @@ _DEFAULTS = ReportOptions()
 )
 @output_option(help="Report directory to create: index.html plus the PNGs.")
 @overwrite_option
+@image_root_option(READ_ROOT_HELP)
 def report(
     *,
     dataset: str,
     compare: str | None,
     output: str,
     overwrite: bool,
+    image_roots: dict[str, str],
     **params: Any,
 ) -> None:
     """Write a visual report of DATASET: one self-contained index.html plus the PNGs.
@@ -62,8 +71,8 @@ def report(
     from labeltools.dataset import read_dataset
     from labeltools.report import N_SECTIONS, write_report
 
-    ds = read_dataset(dataset)
-    other = read_dataset(compare) if compare is not None else None
+    ds = read_dataset(dataset, image_roots=image_roots)
+    other = read_dataset(compare, image_roots=image_roots) if compare is not None else None
     with progress(N_SECTIONS, "rendering report") as update:
         result = write_report(
             ds,

@@ -8,8 +8,11 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
+    READ_ROOT_HELP,
     F,
     finite,
+    image_root_option,
+    materialize_option,
     output_option,
     overwrite_option,
     progress,
@@ -56,6 +59,8 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the group hash.")
 @output_option("Output dataset directory (must not exist unless --overwrite).")
 @overwrite_option
+@materialize_option
+@image_root_option(READ_ROOT_HELP)
 @click.pass_context
 def split(
     ctx: click.Context,
@@ -75,7 +80,7 @@ def split(
     CNN-EKF work on Cambridge Landmarks) is --test 0.2 --val 0.16. A group's part depends
     only on a hash of (seed, group key), so adding sequences does not reshuffle existing
     ones, and the same input and seed give the same output (docs/splits.md has the exact
-    rule).
+    rule). The output references the input's images unless --materialize (docs/splits.md).
 
     \b
     Example:

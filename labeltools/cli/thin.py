@@ -6,7 +6,16 @@ from typing import Any
 
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import (
+    READ_ROOT_HELP,
+    finite,
+    image_root_option,
+    materialize_option,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
 
 
@@ -44,6 +53,8 @@ from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
 )
 @output_option("Output dataset directory (must not exist unless --overwrite).")
 @overwrite_option
+@materialize_option
+@image_root_option(READ_ROOT_HELP)
 def thin(
     *,
     dataset: str,
@@ -57,7 +68,9 @@ def thin(
     few places. Cells with more than N frames keep N of them, evenly spread in time;
     smaller cells are untouched, so every occupied cell survives (a cap, not a
     deletion). Frames with a non-finite pose are dropped and counted. The card records
-    the parameters (including the cell used) and the before/after counts.
+    the parameters (including the cell used) and the before/after counts. The output
+    references the input's images where they are (its card's image_root) unless
+    --materialize; overwriting or moving the input then breaks it (docs/thinning.md).
 
     \b
     Example:

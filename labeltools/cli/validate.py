@@ -6,7 +6,7 @@ import json
 
 import click
 
-from labeltools.cli._common import finite, progress
+from labeltools.cli._common import READ_ROOT_HELP, finite, image_root_option, progress
 
 
 @click.command("validate")
@@ -25,8 +25,15 @@ from labeltools.cli._common import finite, progress
     help="Problems listed per check (all are counted).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@image_root_option(READ_ROOT_HELP)
 def validate(
-    *, dataset: str, full: bool, min_gap_s: float | None, max_listed: int, as_json: bool
+    *,
+    dataset: str,
+    full: bool,
+    min_gap_s: float | None,
+    max_listed: int,
+    as_json: bool,
+    image_roots: dict[str, str],
 ) -> None:
     """Check DATASET and exit 1 with a list of problems, or 0 with a summary.
 
@@ -34,7 +41,8 @@ def validate(
     parse, that every image exists and is a whole PNG/JPEG file (header and end marker;
     --full decodes every image), that no frame or image is in two splits and that split
     names are train/val/test. Prints the leakage figure: the median time from a test frame
-    to the nearest train frame of its sequence.
+    to the nearest train frame of its sequence. Images are looked for where the card's
+    image roots say (a derived dataset's image_root, named roots; the report says where).
 
     \b
     Example:
@@ -45,7 +53,9 @@ def validate(
     from labeltools.validate import validate_dataset
 
     with progress(None, "Checking images") as update:
-        report = validate_dataset(dataset, full=full, min_gap_s=min_gap_s, progress=update)
+        report = validate_dataset(
+            dataset, full=full, min_gap_s=min_gap_s, progress=update, image_roots=image_roots
+        )
     if as_json:
         click.echo(json.dumps(report.to_json(), indent=2))
     else:

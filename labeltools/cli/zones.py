@@ -7,7 +7,10 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
+    READ_ROOT_HELP,
     finite,
+    image_root_option,
+    materialize_option,
     options_of,
     output_option,
     overwrite_option,
@@ -41,6 +44,8 @@ def _parse_rooms(value: str) -> list[str] | None:
 @click.argument("dataset", type=click.Path())
 @output_option("Output dataset directory (must not exist unless --overwrite).")
 @overwrite_option
+@materialize_option
+@image_root_option(READ_ROOT_HELP)
 @click.option(
     "--rooms",
     default="all",
@@ -142,6 +147,8 @@ def split_rooms(
     dataset: str,
     output: str,
     overwrite: bool,
+    materialize: bool,
+    image_roots: dict[str, str],
     rooms: str,
     k_min: int,
     k_max: int,
@@ -156,7 +163,8 @@ def split_rooms(
     clustering of 0.15 m landmark cells, so it scales to millions of frames), each k is
     scored with the silhouette coefficient, and the best k is kept. Zones are numbered
     0..k-1 along the room's main axis. The whole silhouette curve of every room is
-    printed and saved in OUT/zones.json.
+    printed and saved in OUT/zones.json. The output references the input's images unless
+    --materialize.
 
     \b
     Example:
@@ -183,7 +191,7 @@ def split_rooms(
     )
     discover = rooms.strip() == "discover"
     wanted = None if discover else _parse_rooms(rooms)
-    src = read_dataset(dataset)
+    src = read_dataset(dataset, image_roots=image_roots)
     # Resolve the rooms first, so a typo fails before any work (with the list of rooms);
     # discovered rooms are not known before the discovery.
     n_rooms: int | None = None
@@ -202,5 +210,6 @@ def split_rooms(
             discover=discover,
             overwrite=overwrite,
             progress=update,
+            materialize=materialize,
         )
     report_done(report, wrote=output)

@@ -407,15 +407,28 @@ def write_import(
     *,
     overwrite: bool,
     on_report: ReportHook | None,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> Path:
     """The end of every ``import_*``: hand ``report`` to ``on_report``, then write the dataset.
 
     ``on_report`` sees the report before anything is written. The card gets one Step (the
     parameters, a fingerprint of each input, the report's JSON), ``units="m"``, and the
-    columns and facts of ``step``. Returns ``out``.
+    columns and facts of ``step``. With ``image_roots`` (``{"cold": "/data/COLD"}``) the
+    absolute image paths under a root are stored as ``@NAME/rest`` and the roots go into
+    the card's ``image_roots`` (:mod:`labeltools.image_roots`). Returns ``out``.
     """
     from labeltools.dataset import Card, Step, fingerprint, open_writer, write_table
+    from labeltools.image_roots import to_named_paths
 
+    card_roots: dict[str, str] = {}
+    extra = dict(step.extra)
+    if image_roots:
+        paths = pa.array(frames["image_path"].astype(str).to_numpy(dtype=object), pa.string())
+        named, card_roots = to_named_paths(paths, image_roots)
+        frames = frames.assign(image_path=named.to_pandas())
+        extra["image_paths"] = (
+            "@NAME/..., relative to the card's image_roots (images are not copied)"
+        )
     if on_report is not None:
         on_report(report)
     card = Card(
@@ -430,8 +443,9 @@ def write_import(
             ),
         ),
         columns=step.columns,
-        extra=step.extra,
+        extra=extra,
         camera=step.camera,
+        image_roots=card_roots,
     )
     with open_writer(out, overwrite=overwrite, inputs=step.trees) as w:
         for file_name, table in step.tables.items():

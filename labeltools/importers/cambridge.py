@@ -28,6 +28,7 @@ import os
 import posixpath
 import re
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -504,12 +505,15 @@ def import_cambridge(
     name: str | None = None,
     overwrite: bool = False,
     on_report: ReportHook | None = None,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> Path:
     """Import a Cambridge Landmarks scene into a new dataset at ``out``; return its path.
 
     Parameters are those of :func:`parse_cambridge`, plus ``name`` (the card's name),
     ``overwrite`` and ``on_report`` (called with the :class:`ImportReport` before writing).
-    ``image_path`` values are absolute paths into the scene directory (images are not copied).
+    ``image_path`` values are absolute paths into the scene directory (images are not copied),
+    or, with ``image_roots`` (``{"cambridge": "/data/Cambridge"}``), ``@NAME/...`` paths
+    relative to a named root (:mod:`labeltools.image_roots`).
     """
     opts = CambridgeOptions(
         check_images=check_images, keep_absurd=keep_absurd,
@@ -535,4 +539,6 @@ def import_cambridge(
         },
         camera=_camera(),
     )
-    return write_import(frames, report, out, step, overwrite=overwrite, on_report=on_report)
+    return write_import(
+        frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
+    )

@@ -34,7 +34,7 @@ import dataclasses
 import os
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -663,6 +663,7 @@ def import_cold(
     name: str | None = None,
     overwrite: bool = False,
     on_report: ReportHook | None = None,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> Path:
     """Import COLD sequences into a new dataset at ``out``; return its path.
 
@@ -672,7 +673,10 @@ def import_cold(
     (called with the :class:`ImportReport` before writing).
 
     ``image_path`` values are absolute paths into the COLD tree (the images are not
-    copied); move the tree and the dataset's image paths go stale.
+    copied); move the tree and the dataset's image paths go stale. With ``image_roots``
+    (``{"cold": "/data/COLD"}``) they are stored relative to that root instead
+    (``@cold/...``), and a reader on another machine gives the root's folder there
+    (:mod:`labeltools.image_roots`).
     """
     opts = ColdOptions(
         lab=lab, part=part, camera=camera, odometry=odometry,
@@ -709,4 +713,6 @@ def import_cold(
         extra=extra,
         tables=tables,
     )
-    return write_import(frames, report, out, step, overwrite=overwrite, on_report=on_report)
+    return write_import(
+        frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
+    )

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -491,12 +491,15 @@ def import_7scenes(
     name: str | None = None,
     overwrite: bool = False,
     on_report: ReportHook | None = None,
+    image_roots: Mapping[str, PathLike] | None = None,
 ) -> Path:
     """Import a 7-Scenes scene into a new dataset at ``out``; return its path.
 
     Parameters are those of :func:`parse_7scenes`, plus ``name`` (the card's name),
     ``overwrite`` and ``on_report`` (called with the :class:`ImportReport` before writing).
-    ``image_path`` values are absolute paths to the ``.color.png`` files (not copied).
+    ``image_path`` values are absolute paths to the ``.color.png`` files (not copied), or,
+    with ``image_roots`` (``{"7scenes": ...}`` is not a name: use e.g. ``{"scenes": ...}``),
+    ``@NAME/...`` paths relative to a named root (:mod:`labeltools.image_roots`).
     """
     opts = SevenScenesOptions(require_images=require_images, skip_bad_lines=skip_bad_lines)
     frames, report = _parse(Path(scenedir), opts)
@@ -518,4 +521,6 @@ def import_7scenes(
         },
         camera=published_camera(),
     )
-    return write_import(frames, report, out, step, overwrite=overwrite, on_report=on_report)
+    return write_import(
+        frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
+    )

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pyarrow as pa
 
 from labeltools._typing import IntArray, UInt8Array
 from labeltools.dataset import Dataset, read_image
@@ -148,6 +149,13 @@ def section_images(ds: Dataset, ctx: Context) -> Section:
     frames = ds.frames
     if "image_path" not in frames.columns or frames["image_path"].isna().all() or not len(frames):
         sec.skipped.append(("contact sheets", "the frames have no image_path"))
+        return sec
+    try:
+        # The card's image roots (a parent's image_root, named roots): one line if gone.
+        rels = frames["image_path"].astype(str).to_numpy(dtype=object)
+        ds.image_roots().check(pa.array(rels, type=pa.string()))
+    except InputError as exc:
+        sec.skipped.append(("contact sheets", str(exc)))
         return sec
     work = frames.copy()
     sheets: list[tuple[str, str, str]] = []

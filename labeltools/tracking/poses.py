@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +30,7 @@ __all__ = [
     "jsonable",
     "read_poses",
     "read_poses_units",
+    "same_arena",
     "write_poses",
 ]
 
@@ -115,6 +116,13 @@ def write_poses(
         doc = {k: v for k, v in report.to_json().items() if k != "elapsed_s"}
         meta[POSES_TRACK_KEY] = json.dumps(doc, sort_keys=True)
     return write_table(poses, path, kind="poses", overwrite=overwrite, metadata=meta, inputs=inputs)
+
+
+def same_arena(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
+    """Whether two :func:`arena_json` dicts describe the same arena (wherever its file is)."""
+    return {k: v for k, v in a.items() if k != "file"} == {
+        k: v for k, v in b.items() if k != "file"
+    }
 
 
 def read_poses_units(path: PathLike) -> tuple[str | None, dict[str, Any]]:

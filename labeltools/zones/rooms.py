@@ -419,13 +419,17 @@ def split_rooms(
     discover: bool | DiscoverOptions = False,
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
+    materialize: bool = False,
+    image_roots: Mapping[str, PathLike] | None = None,
     **overrides: Unpack[ZoneParams],
 ) -> SplitRoomsReport:
     """Write a new dataset whose ``zone`` column splits every room into zones.
 
     The output holds the input's frames with the ``zone`` column set (see
-    :func:`zone_frames`), its images hard-linked, a ``split-rooms`` provenance step, and
-    ``zones.json``: every room's silhouette score for every k, the chosen k and how.
+    :func:`zone_frames`), a ``split-rooms`` provenance step, and ``zones.json``: every
+    room's silhouette score for every k, the chosen k and how. It references the input's
+    images (its card's ``image_root``) unless ``materialize``, which hard-links them into
+    it; ``image_roots`` overrides the input's named image roots.
 
     Args:
         dataset: input dataset directory (or a :class:`~labeltools.dataset.Dataset`).
@@ -453,7 +457,7 @@ def split_rooms(
     opts = ZoneOptions.resolve(options, **overrides)
     found_opts = discover if isinstance(discover, DiscoverOptions) else None
     discovering = found_opts is not None or discover is True
-    with deriving(dataset, output, overwrite=overwrite) as src:
+    with deriving(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         units = src.units
         frames = src.frames.copy()
         found: RoomDiscovery | None = None
@@ -515,5 +519,6 @@ def split_rooms(
             step=step,
             overwrite=overwrite,
             extra_files={ZONES_NAME: text.encode()},
+            materialize=materialize,
         )
     return report

@@ -117,7 +117,9 @@ def image_path_climbs_out(sb: Path, base: Path) -> list[str]:
 def image_missing(sb: Path, base: Path) -> list[str]:
     ds = _ds(sb, base)
     (ds / "images" / "run1" / "000003.png").unlink()
-    return ["thin", str(ds), "--threshold", "30", "-o", str(sb / "out")]
+    # --materialize links the images, so it needs them; without it the output references the
+    # input's images and `labeltools validate` (or the first read) names the missing one.
+    return ["thin", str(ds), "--threshold", "30", "--materialize", "-o", str(sb / "out")]
 
 
 def zones_json_garbage(sb: Path, base: Path) -> list[str]:
