@@ -60,16 +60,21 @@ from labeltools.tracking.poses import read_poses
 if TYPE_CHECKING:
     import pandas as pd
 
-    from labeltools.dataset import Card
+    from labeltools.dataset import Card, DatasetWriter
 
 __all__ = [
     "QUALITY_COLUMNS",
     "OnboardFrames",
+    "PreparedSync",
     "SyncOptions",
     "SyncReport",
+    "default_sequence",
+    "prepare_sync",
     "read_onboard",
     "read_poses",
     "sync_frames",
+    "with_image_counts",
+    "write_frames",
 ]
 
 ProgressFn = Callable[[int], None]
@@ -281,8 +286,14 @@ class SyncReport:
 
 
 def _default_sequence(frames: OnboardFrames) -> str:
-    p = frames.source.resolve()
-    if frames.kind == "dir":
+    return default_sequence(frames.source)
+
+
+def default_sequence(source: PathLike) -> str:
+    """The sequence name of onboard frames at ``source``: a folder's name (its parent's for
+    generic names like ``onboard`` or ``images``), a CSV's or video's stem."""
+    p = Path(source).resolve()
+    if p.is_dir():
         return p.parent.name if p.name.lower() in _GENERIC_DIRS and p.parent.name else p.name
     return p.stem
 
@@ -364,6 +375,41 @@ def sync_frames(
         units=units,
         skip_bad_images=skip_bad_images,
     )
+    job = prepare_sync(frames_src, poses, times=times, opts=opts, onboard_camera=onboard_camera)
+    report = _write_dataset(out, job, overwrite=overwrite, progress=progress)
+    return Path(out), report
+
+
+@dataclass(frozen=True)
+class PreparedSync:
+    """A sync worked out but not written: inputs read and checked, frames labelled."""
+
+    src: _Inputs
+    labels: _Labels
+    report: SyncReport
+    """Without the images' fate (set when they are written)."""
+    seq: str
+    quality: dict[str, Any]
+    columns: dict[str, str]
+    camera: OnboardCamera | None
+    opts: SyncOptions
+
+    def card(self, report: SyncReport) -> Card:
+        """The dataset card of this sync alone."""
+        card = _card(self.src, self.seq, self.opts, report, self.columns)
+        return dataclasses.replace(card, camera=self.camera)
+
+
+def prepare_sync(
+    frames_src: PathLike | OnboardFrames,
+    poses: pd.DataFrame | PathLike,
+    *,
+    times: PathLike | None,
+    opts: SyncOptions,
+    onboard_camera: OnboardCamera | PathLike | None = None,
+) -> PreparedSync:
+    """Read and check the inputs and label the frames, as :func:`sync_frames` does before
+    it writes anything (same arguments, same errors)."""
     src = _read_inputs(frames_src, poses, times, opts)
     camera = resolve_camera(onboard_camera, src.fingerprints, src.sources)
     pose = _source_poses(src.poses, src.poses_name)
@@ -389,22 +435,20 @@ def sync_frames(
         poses_span_ns=labels.poses_span,
         warnings=tuple(warnings),
     )
-    seq = opts.sequence or _default_sequence(src.frames)
     quality = _quality_columns(pose.table, pose.usable, labels.q)
-    columns = {c: QUALITY_COLUMNS[c] for c in quality}
-
-    def card_for(linked: int, copied: int) -> tuple[Card, SyncReport]:
-        """The card, once it is known how the images got into the dataset."""
-        rep = _with_image_counts(report, linked, copied)
-        return dataclasses.replace(_card(src, seq, opts, rep, columns), camera=camera), rep
-
-    report = _write_dataset(
-        out, src, labels, seq, quality, card_for, overwrite=overwrite, progress=progress
+    return PreparedSync(
+        src=src,
+        labels=labels,
+        report=report,
+        seq=opts.sequence or _default_sequence(src.frames),
+        quality=quality,
+        columns={c: QUALITY_COLUMNS[c] for c in quality},
+        camera=camera,
+        opts=opts,
     )
-    return Path(out), report
 
 
-def _with_image_counts(report: SyncReport, linked: int, copied: int) -> SyncReport:
+def with_image_counts(report: SyncReport, linked: int, copied: int) -> SyncReport:
     """Say how the images got into the dataset, and warn that hard links share bytes."""
     if report.images != "linked":
         return report
@@ -618,52 +662,55 @@ def _card(
 
 
 def _write_dataset(
-    out: PathLike,
-    src: _Inputs,
-    labels: _Labels,
-    seq: str,
-    quality: dict[str, Any],
-    card_for: Callable[[int, int], tuple[Card, SyncReport]],
-    *,
-    overwrite: bool,
-    progress: ProgressFn | None,
+    out: PathLike, job: PreparedSync, *, overwrite: bool, progress: ProgressFn | None
 ) -> SyncReport:
     """Write the labelled frames' images (linked or encoded), table and card to ``out``;
     return the report with the images' fate."""
-    import pandas as pd
-
     from labeltools.dataset import open_writer
 
-    frames, idx = src.frames, labels.idx
-    with open_writer(out, overwrite=overwrite, inputs=src.sources) as w:
-        rel: list[str] = []
-        if frames.kind == "video":
-            rel = _encode_video_frames(w, frames, idx, src.times, progress)
-        else:
-            for n, i in enumerate(idx, start=1):
-                rel.append(w.link_image(frames.paths[i], frames.names[i]))
-                if progress is not None and n % 50 == 0:
-                    progress(50)
-            if progress is not None and len(idx) % 50:
-                progress(len(idx) % 50)
-        names = [frames.names[i] for i in idx]
-        df = pd.DataFrame(
-            {
-                "frame_id": [n.rsplit(".", 1)[0] for n in names],
-                "sequence": seq,
-                "timestamp_ns": frames.timestamps_ns[idx],
-                "image_path": rel,
-                "x": labels.x,
-                "y": labels.y,
-                "yaw": labels.yaw,
-                "pose_source": "aruco",
-                "pose_dt_ns": labels.dt_ns.astype(np.int64),
-                **quality,
-            }
-        )
-        card, report = card_for(w.linked, w.copied)
-        w.finish(df, card)
+    with open_writer(out, overwrite=overwrite, inputs=job.src.sources) as w:
+        df = write_frames(w, job, progress=progress)
+        report = with_image_counts(job.report, w.linked, w.copied)
+        w.finish(df, job.card(report))
     return report
+
+
+def write_frames(
+    w: DatasetWriter, job: PreparedSync, *, prefix: str = "", progress: ProgressFn | None
+) -> pd.DataFrame:
+    """Write the labelled frames' images into ``w``; return their frame rows.
+
+    ``prefix`` (``"<sequence>/"`` in a dataset of many sequences) goes before every image
+    name and frame id, so the sequences' images and ids never meet.
+    """
+    import pandas as pd
+
+    frames, idx, labels = job.src.frames, job.labels.idx, job.labels
+    rel: list[str] = []
+    if frames.kind == "video":
+        rel = _encode_video_frames(w, frames, idx, job.src.times, progress, prefix=prefix)
+    else:
+        for n, i in enumerate(idx, start=1):
+            rel.append(w.link_image(frames.paths[i], prefix + frames.names[i]))
+            if progress is not None and n % 50 == 0:
+                progress(50)
+        if progress is not None and len(idx) % 50:
+            progress(len(idx) % 50)
+    names = [frames.names[i] for i in idx]
+    return pd.DataFrame(
+        {
+            "frame_id": [prefix + n.rsplit(".", 1)[0] for n in names],
+            "sequence": job.seq,
+            "timestamp_ns": frames.timestamps_ns[idx],
+            "image_path": rel,
+            "x": labels.x,
+            "y": labels.y,
+            "yaw": labels.yaw,
+            "pose_source": "aruco",
+            "pose_dt_ns": labels.dt_ns.astype(np.int64),
+            **job.quality,
+        }
+    )
 
 
 def _sorted_poses(pdf: pd.DataFrame, name: str) -> tuple[pd.DataFrame, IntArray]:
@@ -784,6 +831,8 @@ def _encode_video_frames(
     idx: IntArray,
     times: PathLike | None,
     progress: ProgressFn | None,
+    *,
+    prefix: str = "",
 ) -> list[str]:
     import cv2
 
@@ -800,7 +849,8 @@ def _encode_video_frames(
             ok, buf = cv2.imencode(".png", img)
             if not ok:
                 raise InputError(f"cannot encode frame {vi} of {frames.source} as PNG")
-            by_entry[entry] = writer.write_image_bytes(frames.names[entry], buf.tobytes())
+            name = prefix + frames.names[entry]
+            by_entry[entry] = writer.write_image_bytes(name, buf.tobytes())
             if progress is not None:
                 progress(1)
     return [by_entry[int(i)] for i in idx]

@@ -308,7 +308,7 @@ def test_match_options_object_equals_single_options(tmp_path: Path) -> None:
     params = b.card.provenance[-1].parameters
     assert list(params) == [
         "image_topic", "pose_topic", "mode", "age_penalty", "max_interval_ns", "queue_size",
-        "flush", "max_gap_ns", "tf_frames", "image_format", "jpeg_quality",
+        "flush", "max_gap_ns", "tf_frames", "image_format", "jpeg_quality", "layout",
     ]  # fmt: skip
     assert params["mode"] == "interpolate" and params["max_gap_ns"] == 50_000_000
     assert params["max_interval_ns"] == MatchOptions().max_interval_ns

@@ -432,9 +432,9 @@ def test_sync_says_how_its_images_got_into_the_dataset(tmp_path: Path) -> None:
         w.link_image(src, "b.png")
     assert (w.linked, w.copied) == (1, 1)
     assert (w.tmp / "images" / "b.png").read_bytes() == src.read_bytes()
-    from labeltools.onboard import SyncReport, _with_image_counts
+    from labeltools.onboard import SyncReport, with_image_counts
 
-    rep = _with_image_counts(_report_stub(SyncReport), 3, 2)
+    rep = with_image_counts(_report_stub(SyncReport), 3, 2)
     assert rep.images.startswith("3 hard-linked (shared with the source")
     assert "2 copied" in rep.summary()
 

@@ -29,7 +29,6 @@ import os
 import re
 from array import array
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Unpack
@@ -64,12 +63,25 @@ from labeltools.bags.poses import (
 )
 from labeltools.bags.raw import Buffer, CompressedData, Stamps
 from labeltools.bags.typedefs import COMPRESSED, IMAGE_TYPES
+from labeltools.batch import (
+    BatchOptions,
+    Callbacks,
+    Failure,
+    Job,
+    failure_warnings,
+    outcome_sentences,
+    part_paths,
+    run_into,
+)
+from labeltools.card import RECORDING_FULL_LIMIT
 from labeltools.errors import BagError, ParameterError
+from labeltools.manifest import Recording
 from labeltools.sync.options import MatchFields, MatchOptions, check_int_range, match_options
 
 if TYPE_CHECKING:
     from labeltools.camera import OnboardCamera
     from labeltools.dataset import Card, DatasetWriter
+    from labeltools.parts import PartInfo
 
 __all__ = [
     "FINGERPRINT_FULL_LIMIT",
@@ -81,7 +93,7 @@ __all__ = [
 
 #: Input files up to this size are fingerprinted by a sha256 of their content; larger ones
 #: by size plus the first and last 16 MiB (``partial-sha256:``, see dataset.fingerprint).
-FINGERPRINT_FULL_LIMIT = 32 << 20
+FINGERPRINT_FULL_LIMIT = RECORDING_FULL_LIMIT
 
 FRAME_COLUMNS: dict[str, str] = {
     "image_index": "index of the image message on the image topic, in recording order",
@@ -116,6 +128,8 @@ class SequenceReport:
     pose_dt_ns_max: int | None = None
     pose_frame: str = ""
     pose_child_frame: str = ""
+    image_topic: str = ""
+    pose_topic: str = ""
     warnings: tuple[str, ...] = ()
 
     def summary(self) -> str:
@@ -145,6 +159,14 @@ class SequenceReport:
         d.pop("warnings", None)
         return d
 
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> SequenceReport:
+        """The report :meth:`to_json` gave (``warnings`` too, when present)."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        doc = {k: v for k, v in d.items() if k in fields}
+        doc["warnings"] = tuple(d.get("warnings", ()))
+        return cls(**doc)
+
 
 @dataclass(frozen=True)
 class ExtractReport:
@@ -154,12 +176,17 @@ class ExtractReport:
     frames: int
     sequences: tuple[SequenceReport, ...]
     warnings: tuple[str, ...]
+    failed: tuple[Failure, ...] = ()
+    """Recordings left out (``keep_going``), with the reason."""
+    reused: int = 0
+    """Recordings taken from an earlier run's work folder (``resume``)."""
 
     def summary(self) -> str:
         """The closing paragraph: the frames written, then one sentence per recording."""
         parts = [
             f"Wrote {self.frames} frames from {len(self.sequences)} recording(s) to {self.output}."
         ]
+        parts += outcome_sentences(self.reused, self.failed, "recording")
         parts += [s.summary() for s in self.sequences]
         return " ".join(parts)
 
@@ -168,6 +195,7 @@ class ExtractReport:
         return {
             "frames": self.frames,
             "sequences": [s.to_json() for s in self.sequences],
+            "failed": [f.to_json() for f in self.failed],
             "warnings": list(self.warnings),
         }
 
@@ -176,7 +204,7 @@ class ExtractReport:
 
 
 def extract(
-    bags: Sequence[PathLike | Sequence[PathLike]],
+    bags: Sequence[PathLike | Sequence[PathLike] | Recording],
     out: PathLike,
     *,
     image_topic: str,
@@ -190,12 +218,15 @@ def extract(
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
     encode_workers: int = DEFAULT_ENCODE_WORKERS,
+    batch: BatchOptions | None = None,
+    recording_done: Callable[[str], None] | None = None,
     **match_fields: Unpack[MatchFields],
 ) -> ExtractReport:
     """Match images with poses in each recording and write one dataset (atomically).
 
-    Each item of ``bags`` is one recording (a path, or a list of ROS1 parts of one
-    recording) and becomes one ``sequence`` named after it. Frames get
+    Each item of ``bags`` is one recording (a path, a list of ROS1 parts of one recording,
+    or a :class:`~labeltools.manifest.Recording` whose sequence name and topics replace the
+    call's) and becomes one ``sequence`` named after it. Frames get
     ``frame_id = "<sequence>/<image index:06d>"``, images ``images/<sequence>/<index>.<ext>``,
     ``pose_source = "bag:<pose topic>"`` and ``pose_dt_ns``.
 
@@ -216,6 +247,11 @@ def extract(
         progress: called with the number of image messages handled, as they are.
         encode_workers: threads that encode and write the images (1: the calling thread
             alone). The output is the same for any number.
+        recording_done: called with each recording's sequence as it ends (done, reused or
+            failed).
+        batch: how the recordings run (default: one after another in this process, one
+            ``frames.parquet``): worker processes or a Dask cluster, ``keep_going``,
+            ``resume``, the parts layout (see :class:`~labeltools.batch.BatchOptions`).
         **match_fields: single matching options by name, replacing those of ``match``:
             ``mode`` (``approx`` or ``interpolate``), ``age_penalty``, ``max_interval_ns``
             (None pairs however far apart), ``queue_size``, ``flush``, ``max_gap_ns``.
@@ -225,7 +261,7 @@ def extract(
         BagError: missing topics, types that are not decoded, damaged files, no pairs.
             Nothing is written then.
     """
-    from labeltools.dataset import fingerprint, open_writer
+    from labeltools.dataset import DatasetWriter
 
     if isinstance(bags, str | os.PathLike):
         bags = [bags]  # one recording given bare
@@ -248,38 +284,57 @@ def extract(
         encode_workers=int(encode_workers),
     )
     items, inputs, names = _recordings(bags)
-    reports: list[SequenceReport] = []
-    # Input fingerprints are computed beside the extraction (hashlib releases the GIL).
-    # Recordings are big: files over FINGERPRINT_FULL_LIMIT are identified by size, head
-    # and tail (where the ROS1 index and the MCAP summary live) instead of hashed whole.
-    hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="labeltools-fingerprint")
-    hashes = {
-        str(p): hasher.submit(fingerprint, p, full_limit=FINGERPRINT_FULL_LIMIT)
-        for paths in items
-        for p in paths
-    }
-    try:
-        # Every bag file and folder is an input the output must not replace or lie in.
-        with open_writer(out, overwrite=overwrite, inputs=inputs) as writer:
-            parts: list[dict[str, Any]] = []
-            for paths, name in zip(items, names, strict=True):
-                rep, rows = _extract_one(paths, name, writer, opts)
-                reports.append(rep)
-                parts.append(rows)
-            report = ExtractReport(
-                output=Path(out),
-                frames=sum(r.frames for r in reports),
-                sequences=tuple(reports),
-                warnings=tuple(w for r in reports for w in r.warnings),
+    batch = batch if batch is not None else BatchOptions()
+    in_process = batch.in_process
+    jobs = []
+    for item, paths, name in zip(bags, items, names, strict=True):
+        own = _own_options(item, opts)
+        # A callback does not travel to other processes: there, progress comes per recording.
+        job_opts = own if in_process else dataclasses.replace(own, progress=None)
+        jobs.append(
+            Job(
+                sequence=name,
+                label=", ".join(str(p) for p in paths),
+                fn=_extract_part,
+                args=(tuple(paths), job_opts),
+                inputs=tuple(paths),
+                parameters={**own.parameters(), "paths": [str(p) for p in paths]},
+                owns=part_paths(name),
             )
-            fingerprints = {p: fut.result() for p, fut in hashes.items()}
-            card = dataclasses.replace(_card(report, opts, fingerprints), camera=camera)
-            writer.finish(_frames_table(parts), card)
-    finally:
-        for fut in hashes.values():
-            fut.cancel()
-        hasher.shutdown(wait=True)
+        )
+    # Every bag file and folder is an input the output must not replace or lie in.
+    callbacks = Callbacks(progress, lambda summary: int(summary["images"]), recording_done)
+    with run_into(
+        out, jobs, options=batch, inputs=inputs, kind="dataset", overwrite=overwrite,
+        callbacks=callbacks,
+    ) as (root, result):  # fmt: skip
+        reports = [SequenceReport.from_json(r.summary) for r in result.done]
+        report = ExtractReport(
+            output=Path(out),
+            frames=sum(r.frames for r in reports),
+            sequences=tuple(reports),
+            warnings=tuple(w for r in reports for w in r.warnings)
+            + failure_warnings(result.failed),
+            failed=result.failed,
+            reused=result.reused,
+        )
+        fingerprints = {p: fp for r in result.done for p, fp in r.fingerprints.items()}
+        card = dataclasses.replace(_card(report, opts, fingerprints, batch), camera=camera)
+        parts = [r.part for r in result.done if r.part is not None]
+        DatasetWriter(root).finish_parts(card, parts, layout=batch.layout)
     return report
+
+
+def _extract_part(
+    root: Path, sequence: str, paths: tuple[Path, ...], opts: _Options
+) -> tuple[PartInfo, dict[str, Any]]:
+    """One recording into the work folder ``root``: its part and its report (as JSON)."""
+    from labeltools.dataset import DatasetWriter
+    from labeltools.parts import write_part
+
+    rep, rows = _extract_one(paths, sequence, DatasetWriter(root), opts)
+    part = write_part(root, sequence, _frames_table([rows]), units="m")
+    return part, {**rep.to_json(), "warnings": list(rep.warnings)}
 
 
 @dataclass(frozen=True)
@@ -309,11 +364,30 @@ class _Options:
         }
 
 
+def _own_options(item: object, opts: _Options) -> _Options:
+    """``opts`` with the topics a manifest row gives for its recording."""
+    if not isinstance(item, Recording):
+        return opts
+    for name in ("camera_frame", "body_frame", "camera_info_topic", "onboard_camera"):
+        if getattr(item, name) is not None:
+            raise BagError(
+                f"{item.where}: bag-extract takes one onboard camera for the whole dataset, "
+                f"not a {name} per recording; leave the column empty and give "
+                f"--{name.replace('_', '-')} on the command line"
+            )
+    return dataclasses.replace(
+        opts,
+        image_topic=item.image_topic or opts.image_topic,
+        pose_topic=item.pose_topic or opts.pose_topic,
+        tf=parse_tf_frames(item.tf_frames) if item.tf_frames else opts.tf,
+    )
+
+
 def _recordings(
-    bags: Sequence[PathLike | Sequence[PathLike]],
+    bags: Sequence[PathLike | Sequence[PathLike] | Recording],
 ) -> tuple[list[list[Path]], list[Path], list[str]]:
     """(each recording's paths, every path once, the sequence names), all checked."""
-    items = [as_paths(b) for b in bags]
+    items = [list(b.paths) if isinstance(b, Recording) else as_paths(b) for b in bags]
     seen: dict[Path, Path] = {}
     for p in (p for paths in items for p in paths):
         key = p.resolve()
@@ -324,7 +398,10 @@ def _recordings(
     for p in seen.values():
         # Before anything reads them: the fingerprint thread would block on a named pipe.
         format_of(p)
-    names = [_sequence_name(paths) for paths in items]
+    names = [
+        b.sequence if isinstance(b, Recording) and b.sequence else _sequence_name(paths)
+        for b, paths in zip(bags, items, strict=True)
+    ]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise BagError(
@@ -339,15 +416,18 @@ def _sequence_name(paths: Sequence[Path]) -> str:
     return re.sub(r"[^A-Za-z0-9._+-]", "_", name) or "bag"
 
 
-def _card(report: ExtractReport, opts: _Options, inputs: Mapping[str, str]) -> Card:
+def _card(
+    report: ExtractReport, opts: _Options, inputs: Mapping[str, str], batch: BatchOptions
+) -> Card:
     from labeltools.dataset import Card, Step
 
-    step = Step("bag-extract", opts.parameters(), inputs=inputs, summary=report.to_json())
+    params = {**opts.parameters(), **batch.parameters()}
+    step = Step("bag-extract", params, inputs=inputs, summary=report.to_json())
     bags = {
         r.sequence: {
             "path": r.path,
-            "image_topic": opts.image_topic,
-            "pose_topic": opts.pose_topic,
+            "image_topic": r.image_topic or opts.image_topic,
+            "pose_topic": r.pose_topic or opts.pose_topic,
             "pose_frame": r.pose_frame,
             "pose_child_frame": r.pose_child_frame,
             "time_base": r.time_base,
@@ -389,6 +469,8 @@ def _extract_one(
     report = SequenceReport(
         sequence=name,
         path=", ".join(str(p) for p in paths),
+        image_topic=opts.image_topic,
+        pose_topic=opts.pose_topic,
         images=int(scan.image_stamps.size),
         poses=pairs.poses,
         frames=int(pairs.rows.size),

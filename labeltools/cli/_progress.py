@@ -83,9 +83,15 @@ class Progress:
         stream: IO[str] | None = None,
         clock: Callable[[], float] = time.monotonic,
         interval_s: float | None = None,
+        items: int | None = None,
+        item_word: str = "recordings",
     ) -> None:
         self.length = length if length is None or length > 0 else None
         self.label = label
+        self.items = items
+        """How many recordings (or sessions) the work is of: shown as ``3/8 recordings``."""
+        self.items_done = 0
+        self.item_word = item_word
         self.mode = mode
         self.stream = stream if stream is not None else sys.stderr
         self.clock = clock
@@ -138,6 +144,19 @@ class Progress:
             self._last = now
             self._draw(now)
 
+    def item_done(self) -> None:
+        """One more recording finished (its units came through :meth:`update`)."""
+        self.items_done += 1
+        if self.mode == "plain" and self.items is not None:
+            now = self.clock()
+            if now - self._last >= self.interval_s:
+                self._last = now
+                with self._lock:
+                    self._printed = True
+                    self._write(self.status(now) + "\n")
+        elif self.mode == "bar":
+            self._draw()
+
     def close(self) -> None:
         """The last line: what was done, in how long (plain: only after a long run)."""
         self._stop_timer()
@@ -179,6 +198,8 @@ class Progress:
             parts.append(f"{rate:,.1f}/s")
             if fraction is not None and rate > 0 and self.length is not None:
                 parts.append(f"ETA {_duration(max(0, self.length - self.done) / rate)}")
+        if self.items is not None:
+            parts.append(f"{self.items_done}/{self.items} {self.item_word}")
         return f"{self.label}: " + ", ".join(parts)
 
     def _meaningful(self, fraction: float | None, elapsed: float) -> bool:

@@ -18,6 +18,16 @@ from labeltools.bags.images import (
     JPEG_QUALITY,
     MAX_ENCODE_WORKERS,
 )
+from labeltools.cli._batch import (
+    batch_from,
+    batch_options,
+    batch_progress,
+    exit_if_some_failed,
+    manifest_option,
+    recordings_of,
+    select_shard,
+    shard_of,
+)
 from labeltools.cli._common import (
     MS_LIMIT,
     Finite,
@@ -27,7 +37,6 @@ from labeltools.cli._common import (
     options_of,
     output_option,
     overwrite_option,
-    progress,
     report_done,
     show_progress,
 )
@@ -316,13 +325,18 @@ MAX_AGE_PENALTY = 1e6
 
 
 @click.command("bag-extract")
-@click.argument("bags", nargs=-1, required=True, type=click.Path())
-@click.option("--image-topic", required=True, help="sensor_msgs Image or CompressedImage topic.")
+@click.argument("bags", nargs=-1, type=click.Path())
+@click.option(
+    "--image-topic",
+    help="sensor_msgs Image or CompressedImage topic (required unless every --manifest row "
+    "gives image_topic).",
+)
 @click.option(
     "--pose-topic",
-    required=True,
-    help="Odometry, PoseStamped, PoseWithCovarianceStamped, TransformStamped or /tf topic.",
+    help="Odometry, PoseStamped, PoseWithCovarianceStamped, TransformStamped or /tf topic "
+    "(required unless every --manifest row gives pose_topic).",
 )
+@manifest_option
 @click.option(
     "--mode",
     type=click.Choice(MATCH_MODES),
@@ -423,12 +437,15 @@ MAX_AGE_PENALTY = 1e6
 )
 @onboard_camera_option
 @_msg_option
+@batch_options
 @output_option("Dataset directory to create (must not exist unless --overwrite).")
 @overwrite_option
 def bag_extract(
     *,
     bags: tuple[str, ...],
-    image_topic: str,
+    image_topic: str | None,
+    pose_topic: str | None,
+    manifest: str | None,
     merge: bool,
     typedefs: tuple[str, ...],
     camera_frame: str | None,
@@ -441,24 +458,34 @@ def bag_extract(
 ) -> None:
     """Match images with poses in BAGS and write them as a dataset.
 
-    Each BAG (ROS1 .bag, ROS2 bag directory, .db3 or .mcap) becomes one sequence named
-    after it. Pairs are matched on header stamps (log times only if a topic's stamps are
-    all zero, with a warning). Nothing is written if anything goes wrong.
+    Each BAG (ROS1 .bag, ROS2 bag directory, .db3 or .mcap; quoted globs such as
+    'runs/*.mcap' are expanded by labeltools) becomes one sequence named after it, or as
+    its --manifest row says. Pairs are matched on header stamps (log times only if a
+    topic's stamps are all zero, with a warning). Nothing is written if anything goes
+    wrong, unless --keep-going.
 
     \b
     Examples:
       labeltools bag-extract run1.bag --image-topic /camera/image_raw --pose-topic /odom -o ds/
       labeltools bag-extract sim_run/ --image-topic /cam/compressed --pose-topic /tf \\
           --tf-frames map,base_link --mode interpolate --max-gap-ms 100 -o ds/
+      labeltools bag-extract 'fleet/*.mcap' --image-topic /cam --pose-topic /odom \\
+          --workers 2 --keep-going --resume -o fleet_ds/
     """
     from labeltools.bags import extract, open_bag
 
     defs = _typedefs(typedefs)
     match = options_of(MatchOptions, params)
-    items: list[Any] = [list(bags)] if merge else list(bags)
+    batch = batch_from(params)
+    shard = shard_of(params)
+    items: list[Any] = recordings_of(bags, manifest, merge=merge)
+    _need_topics(items, image_topic=image_topic, pose_topic=pose_topic)
+    if shard is not None:
+        items = select_shard(shard, items)
+    first = items[0]
     camera = _camera(
-        items[0],
-        image_topic,
+        getattr(first, "paths", first),
+        getattr(first, "image_topic", None) or image_topic or "",
         defs,
         camera_frame=camera_frame,
         body_frame=body_frame or _tf_source(params.get("tf_frames")),
@@ -466,21 +493,43 @@ def bag_extract(
         camera_file=onboard_camera,
     )
     total: int | None = None
-    if show_progress():
+    if show_progress() and not batch.resume:
         total = 0
         for item in items:
-            with open_bag(item, typedefs=defs) as bag:
-                total += bag.topic(image_topic, role="image topic").count
-    with progress(total, "extracting images") as update:
+            topic = str(getattr(item, "image_topic", None) or image_topic)
+            with open_bag(getattr(item, "paths", item), typedefs=defs) as bag:
+                total += bag.topic(topic, role="image topic").count
+    with batch_progress(total, "extracting images", len(items)) as (update, done):
         report = extract(
             items,
             output,
-            image_topic=image_topic,
+            image_topic=image_topic or "",
+            pose_topic=pose_topic or "",
             match=match,
             typedefs=defs,
             camera=camera,
             overwrite=overwrite,
             progress=update,
+            batch=batch,
+            recording_done=done,
             **params,
         )
     report_done(report)
+    exit_if_some_failed(report.failed)
+
+
+def _need_topics(items: Sequence[Any], *, image_topic: str | None, pose_topic: str | None) -> None:
+    """--image-topic and --pose-topic, unless every manifest row gives its own."""
+    for flag, given, field in (
+        ("--image-topic", image_topic, "image_topic"),
+        ("--pose-topic", pose_topic, "pose_topic"),
+    ):
+        if given:
+            continue
+        missing = next((it for it in items if not getattr(it, field, None)), None)
+        if missing is not None:
+            where = getattr(missing, "where", None) or str(missing)
+            raise click.UsageError(
+                f"{flag} is needed: {where} names no {field}; give {flag} (or the manifest "
+                f"column {field} on every row)"
+            )

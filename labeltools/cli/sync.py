@@ -6,6 +6,16 @@ from typing import Any
 
 import click
 
+from labeltools.cli._batch import (
+    batch_from,
+    batch_options,
+    batch_progress,
+    exit_if_some_failed,
+    manifest_option,
+    recordings_of,
+    select_shard,
+    shard_of,
+)
 from labeltools.cli._common import (
     milliseconds,
     onboard_camera_option,
@@ -21,12 +31,12 @@ _DEFAULT = SyncOptions()
 
 
 @click.command(name="sync")
-@click.argument("frames", type=click.Path(exists=True, dir_okay=True))
+@click.argument("frames", required=False, type=click.Path(exists=True, dir_okay=True))
 @click.option(
     "--poses",
-    required=True,
     type=click.Path(exists=True, dir_okay=False),
-    help="Poses Parquet file written by `labeltools aruco-track`.",
+    help="Poses Parquet file written by `labeltools aruco-track` (with --manifest: a "
+    "poses column per session).",
 )
 @click.option(
     "--times",
@@ -57,12 +67,15 @@ _DEFAULT = SyncOptions()
     "instead of refusing them.",
 )
 @onboard_camera_option
+@manifest_option
+@batch_options
 @output_option("Output dataset directory (must not exist unless --overwrite).")
 @overwrite_option
 def sync_cmd(
     *,
-    frames: str,
-    poses: str,
+    frames: str | None,
+    poses: str | None,
+    manifest: str | None,
     times: str | None,
     onboard_camera: str | None,
     output: str,
@@ -80,11 +93,32 @@ def sync_cmd(
     are hard-linked into DATASET/images/ (copied across filesystems; video frames are
     written as PNG).
 
+    With --manifest (columns frames, poses, onboard_times, offset_ms, sequence: one row
+    per session) every session becomes one sequence of one dataset, --workers at a time;
+    frame ids and images are then prefixed with the sequence.
+
     \b
-    Example:
+    Examples:
       labeltools sync session/onboard --poses poses.parquet --offset-ms 35 -o raw/
+      labeltools sync --manifest sessions.csv --workers 2 -o raw/
     """
     from labeltools._io import check_output
+
+    if manifest is not None:
+        _sync_many(manifest, frames=frames, poses=poses, times=times,
+                   onboard_camera=onboard_camera, output=output, overwrite=overwrite,
+                   params=params)  # fmt: skip
+        return
+    if frames is None or poses is None:
+        raise click.UsageError(
+            "give the onboard FRAMES and --poses, or a --manifest listing the sessions"
+        )
+    for flag in ("workers", "cluster", "keep_going", "resume", "shard"):
+        if params.pop(flag, None) not in (None, False, 1):
+            raise click.UsageError(
+                f"--{flag.replace('_', '-')} is for several sessions: give a --manifest"
+            )
+    params.pop("layout", None)
 
     # The output may not be, contain or lie inside an input, --overwrite or not (the
     # library checks the listed images too, when it writes).
@@ -103,3 +137,49 @@ def sync_cmd(
             **params,
         )
     report_done(report, wrote=out)
+
+
+def _sync_many(
+    manifest: str,
+    *,
+    frames: str | None,
+    poses: str | None,
+    times: str | None,
+    onboard_camera: str | None,
+    output: str,
+    overwrite: bool,
+    params: dict[str, Any],
+) -> None:
+    """One dataset of the manifest's sessions."""
+    from labeltools._io import check_output
+    from labeltools.onboard_many import sessions_of, sync_many
+
+    if frames is not None or poses is not None or times is not None:
+        raise click.UsageError(
+            "with --manifest the frames, poses and times come from its rows: drop FRAMES, "
+            "--poses and --times (or give them in the manifest)"
+        )
+    batch = batch_from(params)
+    shard = shard_of(params)
+    items = recordings_of((), manifest)
+    if shard is not None:
+        items = select_shard(shard, items)
+    sessions = sessions_of(items, offset_ms=params.pop("offset_ms"))
+    inputs = [p for s in sessions for p in (s.frames, s.poses, s.times) if p is not None]
+    check_output(output, overwrite=overwrite, inputs=inputs)
+    options = SyncOptions(**{k: v for k, v in params.items() if k != "sequence"})
+    if params.get("sequence"):
+        raise click.UsageError("with --manifest, name the sessions in its sequence column")
+    with batch_progress(None, "syncing", len(sessions), word="sessions") as (update, done):
+        report = sync_many(
+            sessions,
+            output,
+            options=options,
+            onboard_camera=onboard_camera,
+            batch=batch,
+            overwrite=overwrite,
+            progress=update,
+            recording_done=done,
+        )
+    report_done(report, wrote=output)
+    exit_if_some_failed(report.failed)

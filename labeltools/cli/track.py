@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import click
 
+from labeltools.cli._batch import (
+    batch_from,
+    batch_progress,
+    exit_if_some_failed,
+    manifest_option,
+    recordings_of,
+    select_shard,
+    session_options,
+    shard_of,
+)
 from labeltools.cli._common import (
     finite,
     milliseconds,
@@ -23,12 +34,12 @@ _DEFAULT = TrackConfig()
 
 
 @click.command(name="aruco-track")
-@click.argument("video", type=click.Path(exists=True, dir_okay=True))
+@click.argument("videos", nargs=-1, type=click.Path(dir_okay=True))
 @click.option(
     "--arena",
-    required=True,
     type=click.Path(exists=True, dir_okay=False),
-    help="Arena TOML: dictionary, units, anchors, robot marker (see docs/tracking.md).",
+    help="Arena TOML: dictionary, units, anchors, robot marker (see docs/tracking.md); "
+    "required unless every --manifest row gives its arena.",
 )
 @click.option(
     "--camera",
@@ -84,12 +95,18 @@ _DEFAULT = TrackConfig()
     help="Map the robot through the FLOOR homography, ignoring the marker height (the "
     "published method; wrong by centimetres, for comparison only).",
 )
-@output_option("Output poses Parquet file (must not exist unless --overwrite).")
+@manifest_option
+@session_options
+@output_option(
+    "Output poses Parquet file; with several videos or --manifest, a folder of one "
+    "<session>.parquet each (must not exist unless --overwrite)."
+)
 @overwrite_option
 def aruco_track(
     *,
-    video: str,
-    arena: str,
+    videos: tuple[str, ...],
+    manifest: str | None,
+    arena: str | None,
     camera: str | None,
     times: str | None,
     no_roi: bool,
@@ -97,23 +114,43 @@ def aruco_track(
     overwrite: bool,
     **params: Any,
 ) -> None:
-    """Track the robot marker in an overhead VIDEO (a video file or a directory of images).
+    """Track the robot marker in overhead VIDEOS (video files or directories of images).
 
     The static camera is fitted once to the anchor markers (solvePnP on their
     time-averaged corners); the robot marker is then mapped through the homography of its
     own plane z = height, not the floor's. One row per frame: frame_index, timestamp_ns,
     x, y, yaw, status (tracked / interpolated / lost), reproj_err_px, marker_px,
-    n_anchors; NaN pose where lost. Units are the arena's.
+    n_anchors; NaN pose where lost. Units are the arena's. Several videos (or a
+    --manifest with per-session arena, camera and times) give a folder of one poses file
+    per session, tracked --workers at a time.
 
     \b
-    Example:
+    Examples:
       labeltools aruco-track session/overhead.mp4 --arena session/arena.toml \\
           --camera session/camera.yaml --times session/overhead_times.csv -o poses.parquet
+      labeltools aruco-track --manifest sessions.csv --workers 2 -o tracks/
     """
     from labeltools._io import check_output
     from labeltools.tracking.frames import frame_count_hint
     from labeltools.tracking.poses import write_poses
     from labeltools.tracking.track import track_video
+
+    items = recordings_of(videos, manifest, written_later=("poses",))  # sync's columns
+    if len(items) > 1 or manifest is not None:
+        _track_many(items, arena=arena, camera=camera, times=times, no_roi=no_roi,
+                    output=output, overwrite=overwrite, params=params)  # fmt: skip
+        return
+    for flag in ("workers", "cluster", "keep_going", "resume", "shard"):
+        if params.pop(flag, None) not in (None, False, 1):
+            raise click.UsageError(
+                f"--{flag.replace('_', '-')} is for several videos (or --manifest); one "
+                "video is tracked in this process"
+            )
+    video = str(items[0])
+    if not Path(video).exists():
+        raise click.BadParameter(f"{video} does not exist", param_hint="VIDEOS")
+    if arena is None:
+        raise click.UsageError("--arena is needed: give the arena TOML of the session")
 
     # The output may not be, contain or lie inside an input, --overwrite or not.
     inputs = [p for p in (video, arena, camera, times) if p is not None]
@@ -131,3 +168,51 @@ def aruco_track(
         )
     out = write_poses(poses, output, report=report, overwrite=overwrite, inputs=inputs)
     report_done(report, wrote=out)
+
+
+def _track_many(
+    items: list[Any],
+    *,
+    arena: str | None,
+    camera: str | None,
+    times: str | None,
+    no_roi: bool,
+    output: str,
+    overwrite: bool,
+    params: dict[str, Any],
+) -> None:
+    """Several sessions: one poses file each in the folder ``output``."""
+    from labeltools._io import check_output
+    from labeltools.tracking.frames import frame_count_hint
+    from labeltools.tracking.many import sessions_of, track_many
+
+    if times is not None:
+        raise click.UsageError(
+            "--times names one video's frame times: with several videos give each its times "
+            "file in a --manifest (column times)"
+        )
+    batch = batch_from(params)
+    shard = shard_of(params)
+    if shard is not None:
+        items = select_shard(shard, items)
+    sessions = sessions_of(items, arena=arena, camera=camera)
+    inputs = [p for s in sessions for p in (s.video, s.arena, s.camera, s.times) if p is not None]
+    check_output(output, overwrite=overwrite, inputs=inputs, kind="tracks")
+    config = options_of(TrackConfig, params, roi=not no_roi)
+    hints = [frame_count_hint(s.video) for s in sessions]
+    total = None if None in hints else sum(h for h in hints if h is not None)
+    with (
+        warnings_as_notes("labeltools.tracking"),
+        batch_progress(total, "tracking", len(sessions), word="sessions") as (update, done),
+    ):
+        report = track_many(
+            sessions,
+            output,
+            config=config,
+            batch=batch,
+            overwrite=overwrite,
+            progress=update,
+            recording_done=done,
+        )
+    report_done(report, wrote=output)
+    exit_if_some_failed(report.failed)
