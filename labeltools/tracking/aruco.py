@@ -158,6 +158,7 @@ class ArucoDetector:
             crop = image[y0:y1, x0:x1]
         # OpenCV takes a strided 2-D view as it is; only colour crops are converted.
         grey = crop if crop.ndim == 2 else self.grey(np.ascontiguousarray(crop))
+        grey = stretch_contrast(self._cv2, grey)
         corners, ids, _ = self._detector.detectMarkers(grey)
         if ids is None or len(ids) == 0:
             return []
@@ -171,6 +172,31 @@ class ArucoDetector:
                     pts = refine_edges(grey, pts, bits=self._bits)
                 out.append(Detection(mid, pts + offset))
         return out
+
+
+#: Grey images whose levels span fewer than this many (darkest to brightest) are stretched
+#: to the full range before detection (see :func:`stretch_contrast`).
+STRETCH_BELOW_LEVELS = 128
+
+
+def stretch_contrast(cv2: Any, grey: UInt8Array) -> UInt8Array:
+    """``grey`` with its levels stretched to 0-255, when its darkest and brightest pixel are
+    fewer than :data:`STRETCH_BELOW_LEVELS` levels apart (a dim or washed-out image).
+
+    The marker detector thresholds each pixel against its neighbourhood's mean minus a
+    fixed 7 levels: on an image of 25 levels that constant eats most of the contrast, so
+    markers fall apart. The stretch is affine, so it moves no edge; images of normal
+    contrast are returned unchanged (the same object).
+    """
+    # The extremes, not percentiles: markers may cover a tiny part of a uniform floor, and
+    # only their black and white tell the image's contrast.
+    lo_f, hi_f, _, _ = cv2.minMaxLoc(grey)
+    lo, hi = int(lo_f), int(hi_f)
+    if hi - lo >= STRETCH_BELOW_LEVELS or hi <= lo:
+        return grey
+    alpha = 255.0 / (hi - lo)
+    out: UInt8Array = cv2.convertScaleAbs(grey, alpha=alpha, beta=-lo * alpha)
+    return out
 
 
 @functools.lru_cache(maxsize=8)
