@@ -41,6 +41,7 @@ COMMANDS: dict[str, str] = {
     "arena": "markers:arena_group",
     "calibrate": "calibrate:calibrate",
     "merge": "merge:merge",
+    "plan": "plan:plan",
 }
 
 

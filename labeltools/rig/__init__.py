@@ -1,6 +1,7 @@
 """The physical rig: print-ready marker sheets (``markers``), the arena file template
-(``template``), calibration boards (``board``) and camera calibration from ChArUco or
-chessboard views (``calibrate``).
+(``template``), calibration boards (``board``), camera calibration from ChArUco or
+chessboard views (``calibrate``) and the camera-placement planner (``plan``, its report in
+``plan_report``).
 
 Importing this package loads none of its modules (OpenCV only when a function runs).
 """
@@ -27,6 +28,8 @@ if TYPE_CHECKING:
         sheet_markers,
         write_marker_sheets,
     )
+    from labeltools.rig.plan import PlanOptions, plan_rig
+    from labeltools.rig.plan_report import PlanReport, PlanView, write_plan
     from labeltools.rig.template import (
         ArenaTemplateReport,
         arena_template,
@@ -52,6 +55,11 @@ _HOMES = {
     "sheet_markers": "markers",
     "write_arena_template": "template",
     "write_marker_sheets": "markers",
+    "PlanOptions": "plan",
+    "PlanReport": "plan_report",
+    "PlanView": "plan_report",
+    "plan_rig": "plan",
+    "write_plan": "plan_report",
 }
 
 __all__ = [
@@ -61,19 +69,27 @@ __all__ = [
     "Calibration",
     "CalibrationReport",
     "MarkerSheetsReport",
+    "PlanOptions",
+    "PlanReport",
+    "PlanView",
     "arena_template",
     "board_sheet",
     "calibrate",
     "calibrate_views",
     "layout_sheets",
     "parse_board",
+    "plan_rig",
     "select_views",
     "sheet_markers",
     "write_arena_template",
     "write_board_sheet",
     "write_marker_sheets",
+    "write_plan",
 ]
 
 __getattr__, __dir__ = LazyExports(
-    __name__, _HOMES, modules=("board", "calibrate", "markers", "template"), names=__all__
+    __name__,
+    _HOMES,
+    modules=("board", "calibrate", "markers", "plan", "plan_report", "template"),
+    names=__all__,
 ).hooks()
