@@ -199,7 +199,8 @@ def write_part(
             sequence.
         OutputError: a part whose name differs only by letter case exists (module doc).
     """
-    from labeltools.dataset import _PROVENANCE_KEY, _write_parquet
+    from labeltools.dataset import _PROVENANCE_KEY
+    from labeltools.tables import _write_parquet
 
     name = part_file_name(sequence)
     report = validate(frames, "frames")
