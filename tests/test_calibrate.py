@@ -454,3 +454,19 @@ def test_camera_file_formats_read_back(suffix: str, tmp_path: Path) -> None:
     save_camera(known_camera(), foreign)
     with pytest.raises(OutputError, match="is not a labeltools camera file"):
         write_camera_file(camera_file_text(cal, suffix=suffix), foreign, overwrite=True)
+
+
+def test_cli_markers_board_prints_the_board_and_needs_one_source(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from labeltools.cli import cli
+
+    out = tmp_path / "board"
+    r = CliRunner().invoke(
+        cli, ["markers", "--board", "charuco:5x7:30:22:DICT_4X4_50", "-o", str(out)]
+    )
+    assert r.exit_code == 0, r.output
+    assert (out / "board.pdf").read_bytes().startswith(b"%PDF") and (out / "board.svg").is_file()
+    r = CliRunner().invoke(cli, ["markers", "-o", str(tmp_path / "none")])
+    assert r.exit_code == 2 and "ARENA" in r.output and "--board" in r.output
+    assert not (tmp_path / "none").exists()

@@ -9,7 +9,14 @@ from labeltools.cli._common import finite, output_option, overwrite_option, repo
 
 
 @click.command("markers")
-@click.argument("arena", type=click.Path(dir_okay=False))
+@click.argument("arena", required=False, type=click.Path(dir_okay=False))
+@click.option(
+    "--board",
+    metavar="SPEC",
+    help="Print a calibration board instead, as `labeltools calibrate --board` takes it: "
+    "charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT or chessboard:COLSxROWS:SQUARE_MM "
+    "(board.pdf and board.svg, exact size).",
+)
 @output_option("Folder for the sheets (must not exist unless --overwrite).")
 @click.option(
     "--page",
@@ -26,7 +33,15 @@ from labeltools.cli._common import finite, output_option, overwrite_option, repo
     help="White border around each marker, in cells (a cell is the side / (bits + 2)).",
 )
 @overwrite_option
-def markers(*, arena: str, output: str, page: str, quiet_zone: float, overwrite: bool) -> None:
+def markers(
+    *,
+    arena: str | None,
+    board: str | None,
+    output: str,
+    page: str,
+    quiet_zone: float,
+    overwrite: bool,
+) -> None:
     """Print-ready sheets of every marker in ARENA (an arena TOML file), at exact size.
 
     Writes markers.pdf (all pages) and markers-N.svg (one per page) into the output
@@ -41,8 +56,19 @@ def markers(*, arena: str, output: str, page: str, quiet_zone: float, overwrite:
       labeltools arena init -o arena.toml
       labeltools markers arena.toml -o markers/
       labeltools markers session/arena.toml -o markers-letter/ --page letter --quiet-zone 2
+      labeltools markers --board charuco:7x5:30:22:DICT_4X4_50 -o board/
     """
     from labeltools.rig.markers import write_marker_sheets
+
+    if (arena is None) == (board is None):
+        raise click.UsageError("give ARENA (its markers) or --board SPEC (a calibration board)")
+    if board is not None:
+        from labeltools.rig.board import write_board_sheet
+
+        _, board_report = write_board_sheet(board, output, page=page, overwrite=overwrite)
+        report_done(board_report)
+        return
+    assert arena is not None
 
     _, report = write_marker_sheets(
         arena,
