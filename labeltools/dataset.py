@@ -75,6 +75,7 @@ __all__ = [
     "read_dataset",
     "read_image",
     "read_table",
+    "source_inputs",
     "value_counts",
     "write_dataset",
     "write_derived",
@@ -677,6 +678,14 @@ class DatasetSource:
             want = set(columns)
             t = t.select([c for c in t.column_names if c in want])
         return _to_pandas(t)
+
+
+def source_inputs(src: Dataset | DatasetSource) -> dict[str, str]:
+    """A derived step's provenance inputs: the fingerprint of the dataset it reads (none
+    for an in-memory dataset without a folder)."""
+    if isinstance(src, Dataset):
+        return {"dataset": fingerprint(src.root)} if src.root is not None else {}
+    return {"dataset": src.fingerprint()}
 
 
 @contextlib.contextmanager

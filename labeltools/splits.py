@@ -744,7 +744,7 @@ def split_dataset(
         Dataset,
         Step,
         deriving_source,
-        fingerprint,
+        source_inputs,
         write_derived,
         write_derived_table,
     )
@@ -787,10 +787,7 @@ def split_dataset(
         rep = result.report
         if len(warnings) != len(rep.warnings):
             rep = dataclasses.replace(rep, warnings=tuple(warnings))
-        if isinstance(src, Dataset):
-            inputs = {"dataset": fingerprint(src.root)} if src.root is not None else {}
-        else:
-            inputs = {"dataset": src.fingerprint()}
+        inputs = source_inputs(src)
         step = Step(step="split", parameters=params, inputs=inputs, summary=rep.to_json())
         if isinstance(src, Dataset):
             out = write_derived(

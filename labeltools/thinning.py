@@ -504,7 +504,7 @@ def thin_dataset(
         Dataset,
         Step,
         deriving_source,
-        fingerprint,
+        source_inputs,
         write_derived,
         write_derived_table,
     )
@@ -532,10 +532,7 @@ def thin_dataset(
             "by_sequence": rep.by_sequence,
             "seed": rep.seed,
         }
-        if isinstance(src, Dataset):
-            inputs = {"dataset": fingerprint(src.root)} if src.root is not None else {}
-        else:
-            inputs = {"dataset": src.fingerprint()}
+        inputs = source_inputs(src)
         step = Step(step="thin", parameters=params, inputs=inputs, summary=rep.to_json())
         if isinstance(src, Dataset):
             out = write_derived(
