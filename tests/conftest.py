@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -37,3 +38,16 @@ def _no_progress_lines(monkeypatch: pytest.MonkeyPatch) -> None:
     depends on how long a step takes on a loaded machine, and tests compare stderr. The
     progress tests (tests/test_progress.py) choose their mode explicitly."""
     monkeypatch.setenv("LABELTOOLS_PROGRESS", "none")
+
+
+@pytest.fixture(scope="session")
+def dask_address() -> Iterator[str]:
+    """A Dask ``LocalCluster`` of two worker processes, started once for the whole run
+    (its start-up costs seconds); skips when the cluster extra is not installed."""
+    distributed = pytest.importorskip(
+        "distributed", reason="the cluster extra (distributed) is not installed"
+    )
+    with distributed.LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0"
+    ) as cluster:
+        yield cluster.scheduler_address

@@ -603,10 +603,10 @@ def test_raw_stamp_parsers_read_bytes_4_to_12() -> None:
         bags.raw.stamp_ros1(ros1[:9])
 
 
-def _compressed_raw(ros1: bool, little: bool, frame: str, fmt: str, data: bytes) -> bytes:
-    from tests.factories.bags import make_header, make_typestore
+def _compressed_raw(ts: Any, ros1: bool, little: bool, frame: str, fmt: str, data: bytes) -> bytes:
+    """A serialised CompressedImage (``ts`` built once per test: a new store recompiles)."""
+    from tests.factories.bags import make_header
 
-    ts = make_typestore(ros1)
     msg = ts.types[bags.COMPRESSED](
         header=make_header(ts, 123_456_789_012, frame, ros1=ros1, seq=7),
         format=fmt,
@@ -631,7 +631,7 @@ def test_compressed_image_slicing_matches_deserialisation(ros1: bool, little: bo
         for fmt in ["", "j", "jp", "png", "jpeg", "rgb8; jpeg compressed bgr8", "jpég"]:
             for n_data in (0, 1, 2, 3, 4, 5, 1001):
                 data = rng.integers(0, 256, n_data, dtype=np.uint8).tobytes()
-                raw = _compressed_raw(ros1, little, "f" * n_frame, fmt, data)
+                raw = _compressed_raw(ts, ros1, little, "f" * n_frame, fmt, data)
                 got_fmt, got = parse(raw)
                 back = deser(raw, bags.COMPRESSED)
                 assert (got_fmt, bytes(got)) == (back.format, back.data.tobytes()) == (fmt, data)
@@ -647,7 +647,7 @@ def test_compressed_image_slicing_refuses_what_deserialisation_refuses(
     ts = make_typestore(ros1)
     parse = bags.raw.compressed_ros1 if ros1 else bags.raw.compressed_cdr
     deser = ts.deserialize_ros1 if ros1 else ts.deserialize_cdr
-    raw = _compressed_raw(ros1, little, "cam", "jpeg", bytes(range(37)))
+    raw = _compressed_raw(ts, ros1, little, "cam", "jpeg", bytes(range(37)))
     variants = [raw[:cut] for cut in range(len(raw))]  # truncated anywhere
     variants += [raw + b"\0" * k for k in range(1, 9)]  # trailing bytes (CDR allows 3)
     variants.append(raw.replace(b"jpeg", b"jp\xffg"))  # a format that is not UTF-8

@@ -86,18 +86,11 @@ def test_single_layout_is_the_same_dataset_as_before(tmp_path: Path) -> None:
     assert not (tmp_path / "single" / "frames").exists()
 
 
-def test_dask_local_cluster_gives_the_same_parts(tmp_path: Path) -> None:
-    distributed = pytest.importorskip(
-        "distributed", reason="the cluster extra (distributed) is not installed"
-    )
+def test_dask_local_cluster_gives_the_same_parts(tmp_path: Path, dask_address: str) -> None:
     bags = _bags(tmp_path / "in", n=3)
     extract(bags, tmp_path / "pool", **TOPICS, batch=BatchOptions(layout="parts"))
-    with distributed.LocalCluster(
-        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
-    ) as cluster:
-        batch = BatchOptions(parallel=ParallelOptions(cluster=cluster.scheduler_address))
-        extract(bags, tmp_path / "dask", **TOPICS, batch=batch.__class__(
-            parallel=batch.parallel, layout="parts"))  # fmt: skip
+    batch = BatchOptions(parallel=ParallelOptions(cluster=dask_address), layout="parts")
+    extract(bags, tmp_path / "dask", **TOPICS, batch=batch)
     assert _files(tmp_path / "pool") == _files(tmp_path / "dask")
 
 

@@ -699,3 +699,58 @@ def test_10k_line_listing_is_fast(tmp_path: Path) -> None:
     elapsed = time.perf_counter() - t0
     assert len(frames) == 10_000 and report.count("images_missing") == 9_900
     assert elapsed < 1.0, f"parsing 10k lines took {elapsed:.3f} s"
+
+
+# ----------------------------------------------------------------------------- parallel
+
+
+def _four_sequences(root: Path) -> list[Path]:
+    rng = np.random.default_rng(11)
+    return [
+        make_cold_sequence(root, make_cold_listing(rng, 20 + 7 * i), seq=f"seq{i + 1}_cloudy1")
+        for i in range(4)
+    ]
+
+
+@pytest.mark.parametrize("where", ["pool", "dask"])
+def test_sequences_parsed_on_workers_give_the_same_dataset(
+    tmp_path: Path, where: str, request: pytest.FixtureRequest
+) -> None:
+    from labeltools._parallel import ParallelOptions
+
+    seqs = _four_sequences(tmp_path / "tree")
+    if where == "dask":
+        parallel = ParallelOptions(cluster=request.getfixturevalue("dask_address"))
+    else:
+        parallel = ParallelOptions(workers=2)
+    serial = import_cold(seqs, tmp_path / "serial")
+    there = import_cold(seqs, tmp_path / where, parallel=parallel)
+    assert (there / "frames.parquet").read_bytes() == (serial / "frames.parquet").read_bytes()
+    cards = [json.loads((d / "dataset.json").read_text())["provenance"] for d in (serial, there)]
+    assert cards[0][0]["parameters"] == cards[1][0]["parameters"]  # where it ran is not a result
+    assert cards[0][0]["summary"] == cards[1][0]["summary"]
+
+
+def test_a_bad_sequence_on_a_worker_is_the_same_error(tmp_path: Path) -> None:
+    from labeltools._parallel import ParallelOptions
+
+    seqs = _four_sequences(tmp_path / "tree")
+    listing = seqs[2] / "localization" / "places.lst"
+    listing.write_text(listing.read_text() + "not-a-cold-image.jpeg CR-A\n")
+    with pytest.raises(InputError) as serial:
+        parse_cold(seqs)
+    with pytest.raises(InputError) as pooled:
+        parse_cold(seqs, parallel=ParallelOptions(workers=2))
+    assert str(pooled.value) == str(serial.value) and "places.lst:" in str(serial.value)
+
+
+def test_cli_import_cold_workers(tmp_path: Path) -> None:
+    seqs = [str(p) for p in _four_sequences(tmp_path / "tree")]
+    runner = CliRunner()
+    one = runner.invoke(cli, ["import", "cold", *seqs, "-o", str(tmp_path / "one")])
+    args = ["import", "cold", *seqs, "--workers", "2", "-o", str(tmp_path / "two")]
+    two = runner.invoke(cli, args)
+    assert one.exit_code == two.exit_code == 0, two.output
+    a, b = (tmp_path / n / "frames.parquet" for n in ("one", "two"))
+    assert a.read_bytes() == b.read_bytes()
+    assert two.output.replace("two", "one") == one.output

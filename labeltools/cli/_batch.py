@@ -22,6 +22,8 @@ __all__ = [
     "batch_progress",
     "exit_if_some_failed",
     "manifest_option",
+    "parallel_from",
+    "parallel_options",
     "recordings_of",
     "select_shard",
     "session_options",
@@ -46,23 +48,32 @@ def session_options(f: F) -> F:
     return _batch_options(f, layout=False)
 
 
+_WORKERS = click.option(
+    "--workers",
+    type=click.IntRange(1, _MAX_WORKERS),
+    default=1,
+    show_default=True,
+    help="Recordings handled at once, each in its own process (1: one after another "
+    "in this process). The output is the same for any number.",
+)
+_CLUSTER = click.option(
+    "--cluster",
+    metavar="ADDRESS",
+    help="Run the recordings on a Dask cluster (scheduler address, e.g. "
+    "tcp://10.0.0.5:8786) [default: $LABELTOOLS_CLUSTER, $DASK_SCHEDULER_ADDRESS]; "
+    "needs the cluster extra and storage every worker sees at the same paths.",
+)
+
+
+def parallel_options(f: F) -> F:
+    """``--workers`` and ``--cluster`` alone (steps that write one output of many inputs)."""
+    return _WORKERS(_CLUSTER(f))
+
+
 def _batch_options(f: F, *, layout: bool) -> F:
     options = [
-        click.option(
-            "--workers",
-            type=click.IntRange(1, _MAX_WORKERS),
-            default=1,
-            show_default=True,
-            help="Recordings handled at once, each in its own process (1: one after another "
-            "in this process). The output is the same for any number.",
-        ),
-        click.option(
-            "--cluster",
-            metavar="ADDRESS",
-            help="Run the recordings on a Dask cluster (scheduler address, e.g. "
-            "tcp://10.0.0.5:8786) [default: $LABELTOOLS_CLUSTER, $DASK_SCHEDULER_ADDRESS]; "
-            "needs the cluster extra and storage every worker sees at the same paths.",
-        ),
+        _WORKERS,
+        _CLUSTER,
         click.option(
             "--keep-going",
             is_flag=True,
@@ -99,18 +110,24 @@ def _batch_options(f: F, *, layout: bool) -> F:
     return f
 
 
-def batch_from(params: dict[str, Any]) -> Any:
-    """The :class:`~labeltools.batch.BatchOptions` of the flags, taken out of ``params``."""
+def parallel_from(params: dict[str, Any]) -> Any:
+    """The :class:`~labeltools._parallel.ParallelOptions` of ``--workers`` and ``--cluster``,
+    taken out of ``params``."""
     from labeltools._parallel import ParallelOptions, cluster_address
-    from labeltools.batch import BatchOptions
 
     workers = params.pop("workers", 1)
     explicit = params.pop("cluster", None)
     # --workers N on a machine whose environment names a cluster: the flag wins.
     cluster = explicit if explicit or workers > 1 else cluster_address(None)
-    parallel = ParallelOptions(workers=workers, cluster=cluster)
+    return ParallelOptions(workers=workers, cluster=cluster)
+
+
+def batch_from(params: dict[str, Any]) -> Any:
+    """The :class:`~labeltools.batch.BatchOptions` of the flags, taken out of ``params``."""
+    from labeltools.batch import BatchOptions
+
     return BatchOptions(
-        parallel=parallel,
+        parallel=parallel_from(params),
         keep_going=params.pop("keep_going", False),
         resume=params.pop("resume", False),
         layout=params.pop("layout", None) or "single",

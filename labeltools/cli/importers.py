@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from labeltools.cli._batch import parallel_from, parallel_options
 from labeltools.cli._common import (
     finite,
     image_root_option,
@@ -83,6 +84,7 @@ def import_group() -> None:
 @click.option("--skip-bad-lines", is_flag=True, help=_SKIP_HELP)
 @click.option("--name", help="Dataset name for the card (default: from the sequences).")
 @image_root_option(_ROOT_HELP)
+@parallel_options
 def cold(
     seqdirs: tuple[str, ...],
     output: str,
@@ -103,14 +105,17 @@ def cold(
           --odometry -o cold_freiburg/
       labeltools import cold COLD/ljubljana/seq1_cloudy1 -o cold_ljubljana/
       labeltools import cold COLD/ljubljana/seq1_cloudy1 --part A -o cold_ljubljana_a/
+      labeltools import cold COLD/*/part?/seq* --workers 4 -o cold_all/
     """
     from labeltools.importers import import_cold
 
+    parallel = parallel_from(options)
     _run(
         import_cold,
         list(seqdirs),
         output=output,
         camera="omni" if camera == "omni" else "std",
+        parallel=parallel,
         **options,
     )
 

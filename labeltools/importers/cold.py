@@ -26,6 +26,10 @@ What this importer decides (see docs/datasets/cold.md):
   sequence (its folders taken at their real locations) is refused; a linked tree or camera
   folder is fine.
 * An import that would have no frames is an error that says why.
+* Each sequence is parsed on its own (its listing read, its images looked up on disk), so
+  ``parallel`` can parse them on worker processes or a Dask cluster, one task per
+  sequence: a task reads the tree where it is mounted and returns the listing's columns
+  (names and poses; never images); the result is the same wherever they run (tested).
 """
 
 from __future__ import annotations
@@ -82,6 +86,8 @@ from labeltools.importers._report import BadLine, ImportReport, ReportHook, quot
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from labeltools._parallel import ParallelOptions
 
 __all__ = [
     "LABS",
@@ -465,9 +471,11 @@ class _Parsed:
     warnings: list[str]
 
 
-def _parse_sequences(dirs: list[Path], opts: ColdOptions) -> _Parsed:
-    """Name and parse every sequence directory (one at a time, in the order given)."""
-    results: list[tuple[str, _SeqResult]] = []
+def _parse_sequences(
+    dirs: list[Path], opts: ColdOptions, parallel: ParallelOptions | None = None
+) -> _Parsed:
+    """Name every sequence directory (in the order given), then parse each on its own:
+    one after another, or one task per sequence on ``parallel``'s workers."""
     infos: list[SequenceName] = []
     warnings: list[str] = []
     seen: dict[str, Path] = {}
@@ -486,8 +494,16 @@ def _parse_sequences(dirs: list[Path], opts: ColdOptions) -> _Parsed:
         if info.lab_from_unknown_dir is not None:
             warnings.append(unknown_lab_warning(d, info))
         infos.append(info)
-        result = _parse_sequence(d, seq, camera=opts.camera, skip_bad_lines=opts.skip_bad_lines)
-        results.append((seq, result))
+    kwargs: dict[str, Any] = {"camera": opts.camera, "skip_bad_lines": opts.skip_bad_lines}
+    if parallel is None or (parallel.workers == 1 and parallel.cluster is None):
+        parsed = [_parse_sequence(d, i.name, **kwargs) for d, i in zip(dirs, infos, strict=True)]
+    else:
+        from labeltools._parallel import Task, run_tasks
+
+        tasks = [Task(str(d), (d, i.name), kwargs) for d, i in zip(dirs, infos, strict=True)]
+        outcomes = run_tasks(_parse_sequence, tasks, options=parallel)
+        parsed = [o.result for o in outcomes if o.result is not None]
+    results = [(i.name, r) for i, r in zip(infos, parsed, strict=True)]
     return _Parsed(infos, results, warnings)
 
 
@@ -558,11 +574,13 @@ def _frames(
     )
 
 
-def _parse(dirs: list[Path], opts: ColdOptions) -> tuple[pd.DataFrame, ImportReport, _Parsed]:
+def _parse(
+    dirs: list[Path], opts: ColdOptions, parallel: ParallelOptions | None = None
+) -> tuple[pd.DataFrame, ImportReport, _Parsed]:
     """:func:`parse_cold` on validated options; also returns the sequences parsed."""
     if not dirs:
         raise ParameterError("no COLD sequence directory given")
-    parsed = _parse_sequences(dirs, opts)
+    parsed = _parse_sequences(dirs, opts, parallel)
     results = parsed.results
     counts: Counter[str] = Counter()
     ex: dict[str, list[str]] = {}
@@ -611,6 +629,7 @@ def parse_cold(
     camera: Camera = "std",
     require_images: bool = False,
     skip_bad_lines: bool = False,
+    parallel: ParallelOptions | None = None,
 ) -> tuple[pd.DataFrame, ImportReport]:
     """Parse one or more COLD sequence directories into a frames table (nothing written).
 
@@ -624,6 +643,9 @@ def parse_cold(
             listing's image names are looked up in that camera's directory.
         require_images: make listed images missing on disk an error.
         skip_bad_lines: skip (and report) malformed lines instead of failing.
+        parallel: parse the sequences on worker processes or a Dask cluster, one task
+            per sequence (:class:`~labeltools._parallel.ParallelOptions`; default: one
+            after another in this process). The result is the same wherever they run.
 
     Returns:
         The frames (frames-schema columns plus ``room_category``, ``room_part``,
@@ -643,7 +665,7 @@ def parse_cold(
         lab=lab, part=part, camera=camera,
         require_images=require_images, skip_bad_lines=skip_bad_lines,
     )  # fmt: skip
-    frames, report, _ = _parse(_as_paths(seqdirs), opts)
+    frames, report, _ = _parse(_as_paths(seqdirs), opts, parallel)
     return frames, report
 
 
@@ -664,12 +686,14 @@ def import_cold(
     overwrite: bool = False,
     on_report: ReportHook | None = None,
     image_roots: Mapping[str, PathLike] | None = None,
+    parallel: ParallelOptions | None = None,
 ) -> Path:
     """Import COLD sequences into a new dataset at ``out``; return its path.
 
-    Parameters are those of :func:`parse_cold`, plus ``odometry`` (also parse each
-    sequence's ``odom_scans/odom.tdf`` into ``odometry.parquet``, a poses table with a
-    ``sequence`` column), ``name`` (the card's name), ``overwrite`` and ``on_report``
+    Parameters are those of :func:`parse_cold` (``parallel`` included), plus
+    ``odometry`` (also parse each sequence's ``odom_scans/odom.tdf`` into
+    ``odometry.parquet``, a poses table with a ``sequence`` column), ``name`` (the
+    card's name), ``overwrite`` and ``on_report``
     (called with the :class:`ImportReport` before writing).
 
     ``image_path`` values are absolute paths into the COLD tree (the images are not
@@ -683,7 +707,7 @@ def import_cold(
         require_images=require_images, skip_bad_lines=skip_bad_lines,
     )  # fmt: skip
     dirs = _as_paths(seqdirs)
-    frames, report, parsed = _parse(dirs, opts)
+    frames, report, parsed = _parse(dirs, opts, parallel)
     inputs = [d / "localization" / "places.lst" for d in dirs]
     tables: dict[str, pd.DataFrame] = {}
     if odometry:
