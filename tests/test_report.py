@@ -501,3 +501,33 @@ def test_predictions_say_what_they_cover_and_nav_skips_empty_sections(
     nav = page.split("<nav>", 1)[1].split("</nav>", 1)[0]
     assert "href='#predictions'" not in nav and "Model predictions (skipped)" in nav
     assert "href='#trajectory'" in nav or "href='#" in nav
+
+
+def test_counting_axes_tick_whole_numbers(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Few frames make matplotlib's default ticks fall at 0.5, 1.5, ...: counts must not.
+    from labeltools.report import _figures
+
+    ds = make_report_dataset(tmp_path / "ds", n=8)
+    f = read_dataset(ds).frames
+    pred = f[["frame_id", "x", "y", "yaw"]].assign(
+        x=f["x"] + 5.0, frame_id=f["frame_id"].astype(str)
+    )
+    seen: dict[str, list[float]] = {}
+    save = _figures.Context.save
+
+    def spy(self: Any, fig: Any, name: str) -> str:
+        for ax in fig.axes:
+            label = ax.get_ylabel()
+            if label in ("frames", "n_anchors"):
+                lo, hi = sorted(ax.get_ylim())
+                ticks = [t for t in ax.get_yticks() if lo <= t <= hi]
+                seen[f"{name}:{label}"] = ticks
+        return save(self, fig, name)
+
+    monkeypatch.setattr(_figures.Context, "save", spy)
+    write_report(ds, tmp_path / "rep", predictions=pred)
+    assert {k.split(":")[0] for k in seen} >= {
+        "sync_pose_dt.png", "pred_error_hist.png", "leakage_time_gap.png", "tracking_quality.png"
+    }  # fmt: skip
+    for key, ticks in seen.items():
+        assert ticks and all(float(t).is_integer() for t in ticks), (key, ticks)

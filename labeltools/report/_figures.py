@@ -203,6 +203,18 @@ def plain_log_ticks(colorbar: Any) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
+def count_axis(ax: Axes) -> None:
+    """Ticks of a counting y axis (frames, anchors) at whole numbers only: a histogram of
+    three frames reads 0, 1, 2, 3, not 0.5, 1.0, 1.5. Call it once the data is drawn."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    lo, hi = ax.get_ylim()
+    if hi - lo < 1:  # below one unit the locator falls back to fractions (an empty plot)
+        bottom = max(math.floor(lo), 0) if lo > -1 else math.floor(lo)
+        ax.set_ylim(bottom, max(math.ceil(hi), bottom + 1))
+
+
 def hist_bins(v: FloatArray, n: int = 60) -> list[float]:
     """``n`` equal bins over ``v``, widened when all values are (nearly) equal."""
     v = v[np.isfinite(v)]

@@ -18,6 +18,7 @@ from labeltools.report._figures import (
     Context,
     Fig,
     Section,
+    count_axis,
     grid_edges,
     ground_axes,
     hist_bins,
@@ -235,6 +236,7 @@ def _error_histograms(ctx: Context, per: pd.DataFrame) -> Fig:
         ax.axvline(float(np.median(v)), color="black", ls="--", lw=1)
         ax.set_xlabel(label)
         ax.set_ylabel("frames")
+        count_axis(ax)
         ax.set_title(f"median {np.median(v):.3g}, mean {np.mean(v):.3g}, sd {np.std(v):.3g}")
     return Fig(
         ctx.save(fig, "pred_error_hist.png"),

@@ -10,7 +10,15 @@ import pandas as pd
 from labeltools._typing import FloatArray, IntArray
 from labeltools.dataset import Dataset
 from labeltools.report._data import category_codes, float_values, has_values, relative_time_s
-from labeltools.report._figures import Context, Fig, Section, hist_bins, new_figure, palette
+from labeltools.report._figures import (
+    Context,
+    Fig,
+    Section,
+    count_axis,
+    hist_bins,
+    new_figure,
+    palette,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -68,6 +76,8 @@ def _tracking_figure(ctx: Context, f: pd.DataFrame, cols: list[str]) -> Fig:
             ok = ok[np.isfinite(ok)]
             if col == "reproj_err_px" and ok.size and ok.min() > 0 and ok.max() / ok.min() > 100:
                 ax.set_yscale("log")
+            if pd.api.types.is_integer_dtype(s):  # n_anchors: whole numbers only
+                count_axis(ax)
         else:
             _categories_over_time(ax, s, rel_t)
         ax.set_ylabel(col)
@@ -99,6 +109,7 @@ def _pose_dt_figure(ctx: Context, f: pd.DataFrame) -> Fig:
     ax.hist(dt, bins=hist_bins(dt), histtype="stepfilled", color="#4c72b0")
     ax.set_xlabel("pose_dt [ms]: time from frame to nearest source pose")
     ax.set_ylabel("frames")
+    count_axis(ax)
     ax.set_title("Sync quality")
     # The caption names `labeltools sync`'s options (the page's wording).
     return Fig(

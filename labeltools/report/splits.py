@@ -23,6 +23,7 @@ from labeltools.report._figures import (
     Context,
     Fig,
     Section,
+    count_axis,
     ground_axes,
     new_figure,
     palette,
@@ -279,6 +280,7 @@ def _leakage(ctx: Context, sp: _Splits, t: IntArray) -> Fig | str:
     ax.set_xscale("log")
     ax.set_xlabel("time to the nearest train frame in the same sequence [s]")
     ax.set_ylabel("frames")
+    count_axis(ax)
     ax.legend(loc="best")
     ax.set_title("Leakage check: test-to-train time gap")
     return Fig(
