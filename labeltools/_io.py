@@ -678,15 +678,22 @@ def _building(
     kind: OutputKind,
     make_tmp: Callable[[Path], Path],
     finish: Callable[[Path], None],
+    resume: bool = False,
+    discard: Callable[[Path, Path], None] = lambda tmp, final: _remove(tmp),
 ) -> Iterator[Path]:
-    with claim_output(path, overwrite=overwrite, inputs=inputs, kind=kind) as final:
+    """Claim ``path``, yield ``make_tmp(final)``; on success ``finish`` it and rename it.
+
+    On any exception ``discard(tmp, final)`` (default: remove ``tmp``) and a write error
+    becomes an :class:`OutputError` naming ``path``.
+    """
+    with claim_output(path, overwrite=overwrite, inputs=inputs, kind=kind, resume=resume) as final:
         tmp = make_tmp(final)
         try:
             yield tmp
             finish(tmp)
             _commit(tmp, final, overwrite=overwrite, kind=kind)
         except BaseException as exc:
-            _remove(tmp)
+            discard(tmp, final)
             if _is_write_error(exc, tmp):
                 assert isinstance(exc, OSError)
                 raise _os_error(exc, final) from exc
@@ -754,7 +761,10 @@ def work_dir(
 
     INVARIANT: a work folder is taken over only by a run given ``resume``, under the lock.
     """
-    with claim_output(path, overwrite=overwrite, inputs=inputs, kind=kind, resume=resume) as final:
+    resumed = False
+
+    def make_tmp(final: Path) -> Path:
+        nonlocal resumed
         tmp = work_path(final)
         resumed = tmp.is_dir() and not tmp.is_symlink()
         if not resumed:
@@ -763,24 +773,30 @@ def work_dir(
             tmp.mkdir()
         elif any(tmp.iterdir()):
             log.warning("resuming the parts left in %s", tmp)
-        try:
-            yield tmp, resumed
-            write_marker(tmp, kind)
-            _commit(tmp, final, overwrite=overwrite, kind=kind)
-        except BaseException as exc:
-            if tmp.exists() and worth_keeping(tmp):
-                log.warning(
-                    "kept the finished parts in %s: run again with --resume to reuse them "
-                    "(any other run to %s removes them)",
-                    tmp,
-                    final.name,
-                )
-            else:
-                _remove(tmp)
-            if _is_write_error(exc, tmp):
-                assert isinstance(exc, OSError)
-                raise _os_error(exc, final) from exc
-            raise
+        return tmp
+
+    def discard(tmp: Path, final: Path) -> None:
+        if tmp.exists() and worth_keeping(tmp):
+            log.warning(
+                "kept the finished parts in %s: run again with --resume to reuse them "
+                "(any other run to %s removes them)",
+                tmp,
+                final.name,
+            )
+        else:
+            _remove(tmp)
+
+    with _building(
+        path,
+        overwrite=overwrite,
+        inputs=inputs,
+        kind=kind,
+        make_tmp=make_tmp,
+        finish=lambda tmp: write_marker(tmp, kind),
+        resume=resume,
+        discard=discard,
+    ) as tmp:
+        yield tmp, resumed
 
 
 @contextlib.contextmanager

@@ -128,6 +128,27 @@ materialize_option = click.option(
 )
 
 
+#: The help of ``-o/--output`` on the commands that write a dataset.
+DATASET_OUTPUT_HELP = "Output dataset directory (must not exist unless --overwrite)."
+
+
+def derived_dataset_options(f: F) -> F:
+    """``-o/--output``, ``--overwrite``, ``--materialize``, ``--image-root``, in this order.
+
+    The output options of a step that writes a new dataset from one it reads (``thin``,
+    ``split``, ``split-rooms``).
+    """
+    options = (
+        output_option(DATASET_OUTPUT_HELP),
+        overwrite_option,
+        materialize_option,
+        image_root_option(READ_ROOT_HELP),
+    )
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
 def overwrite_option(f: F) -> F:
     return click.option(
         "--overwrite", is_flag=True, help="Replace the output if it exists (atomically)."

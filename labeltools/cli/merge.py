@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import click
 
-from labeltools.cli._common import output_option, overwrite_option, progress, report_done
+from labeltools.cli._common import (
+    DATASET_OUTPUT_HELP,
+    output_option,
+    overwrite_option,
+    progress,
+    report_done,
+)
 
 
 @click.command(name="merge")
 @click.argument("datasets", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
-@output_option("Output dataset directory (must not exist unless --overwrite).")
+@output_option(DATASET_OUTPUT_HELP)
 @overwrite_option
 @click.option(
     "--layout",

@@ -8,13 +8,9 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
-    READ_ROOT_HELP,
     F,
+    derived_dataset_options,
     finite,
-    image_root_option,
-    materialize_option,
-    output_option,
-    overwrite_option,
     progress,
     report_done,
 )
@@ -57,10 +53,7 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
 )
 @click.option("--stratify", metavar="COLUMN", help="Split each value of COLUMN (e.g. room) alone.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the group hash.")
-@output_option("Output dataset directory (must not exist unless --overwrite).")
-@overwrite_option
-@materialize_option
-@image_root_option(READ_ROOT_HELP)
+@derived_dataset_options
 @click.pass_context
 def split(
     ctx: click.Context,

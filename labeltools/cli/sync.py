@@ -17,6 +17,7 @@ from labeltools.cli._batch import (
     shard_of,
 )
 from labeltools.cli._common import (
+    DATASET_OUTPUT_HELP,
     milliseconds,
     onboard_camera_option,
     output_option,
@@ -69,7 +70,7 @@ _DEFAULT = SyncOptions()
 @onboard_camera_option
 @manifest_option
 @batch_options
-@output_option("Output dataset directory (must not exist unless --overwrite).")
+@output_option(DATASET_OUTPUT_HELP)
 @overwrite_option
 def sync_cmd(
     *,

@@ -7,12 +7,8 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
-    READ_ROOT_HELP,
+    derived_dataset_options,
     finite,
-    image_root_option,
-    materialize_option,
-    output_option,
-    overwrite_option,
     progress,
     report_done,
 )
@@ -51,10 +47,7 @@ from labeltools.thinning import DEFAULT_YAW_BINS, thin_dataset
     help="Breaks ties between frames with equal timestamps [default: none, ties keep the "
     "input order].",
 )
-@output_option("Output dataset directory (must not exist unless --overwrite).")
-@overwrite_option
-@materialize_option
-@image_root_option(READ_ROOT_HELP)
+@derived_dataset_options
 def thin(
     *,
     dataset: str,

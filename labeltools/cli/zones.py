@@ -7,13 +7,9 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
-    READ_ROOT_HELP,
+    derived_dataset_options,
     finite,
-    image_root_option,
-    materialize_option,
     options_of,
-    output_option,
-    overwrite_option,
     progress,
     report_done,
 )
@@ -42,10 +38,7 @@ def _parse_rooms(value: str) -> list[str] | None:
 
 @click.command("split-rooms")
 @click.argument("dataset", type=click.Path())
-@output_option("Output dataset directory (must not exist unless --overwrite).")
-@overwrite_option
-@materialize_option
-@image_root_option(READ_ROOT_HELP)
+@derived_dataset_options
 @click.option(
     "--rooms",
     default="all",

@@ -17,7 +17,7 @@ import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -44,7 +44,9 @@ __all__ = [
     "load",
     "plan_shards",
     "prepare",
+    "report_json",
     "start_export",
+    "summary_end",
     "write_shards",
 ]
 
@@ -276,6 +278,11 @@ class Export:
     unsplit: int
     """How many frames had no split (exported as ``unsplit_as``)."""
 
+    @property
+    def inputs(self) -> list[Path]:
+        """What the export must not replace: the dataset's folder."""
+        return inputs_of(self.ds)
+
 
 def start_export(
     dataset: Dataset | PathLike, output: PathLike, *, unsplit_as: str | None, overwrite: bool
@@ -334,7 +341,7 @@ def finish_export(
     write: Callable[[Path], Mapping[str, SplitExport]],
 ) -> tuple[Path, ExportReport]:
     """Run ``write(tmp)`` in a temporary folder that becomes ``output`` when it returns."""
-    with atomic_dir(output, overwrite=overwrite, inputs=inputs_of(job.ds), kind="export") as tmp:
+    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
         splits = write(tmp)
     report = ExportReport(
         format=format,
@@ -383,26 +390,60 @@ class ExportReport:
             for name, s in self.splits.items()
         ]
         text = f"export {self.format}: {self.frames:,} frames: " + "; ".join(parts) + "."
-        if self.unsplit:
-            text += f" {self.unsplit:,} frame(s) without a split exported as {self.unsplit_as!r}."
-        for note in self.notes:
-            text += f" {note}"
-        return text
+        return text + summary_end(self)
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "format": self.format,
-            "path": str(self.path),
-            "frames": self.frames,
-            "splits": {
-                name: {"frames": s.frames, "files": list(s.files), "bytes": s.bytes}
-                for name, s in self.splits.items()
-            },
-            "unsplit_as": self.unsplit_as,
-            "unsplit": self.unsplit,
-            "notes": list(self.notes),
-            "warnings": list(self.warnings),
+        splits = {
+            name: {"frames": s.frames, "files": list(s.files), "bytes": s.bytes}
+            for name, s in self.splits.items()
         }
+        return report_json(self, splits)
+
+
+class _ReportFields(Protocol):
+    """What every export report (:class:`ExportReport`, ``PoseExportReport``) has."""
+
+    @property
+    def format(self) -> str: ...
+    @property
+    def path(self) -> Path: ...
+    @property
+    def frames(self) -> int: ...
+    @property
+    def unsplit_as(self) -> str | None: ...
+    @property
+    def unsplit(self) -> int: ...
+    @property
+    def notes(self) -> tuple[str, ...]: ...
+    @property
+    def warnings(self) -> tuple[str, ...]: ...
+
+
+def summary_end(report: _ReportFields) -> str:
+    """The end of an export report's summary: frames that had no split, then the notes."""
+    text = ""
+    if report.unsplit:
+        text += f" {report.unsplit:,} frame(s) without a split exported as {report.unsplit_as!r}."
+    for note in report.notes:
+        text += f" {note}"
+    return text
+
+
+def report_json(
+    report: _ReportFields, splits: Mapping[str, Any], fields: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """An export report's JSON: format, path, frames, ``splits``, ``fields``, then the rest."""
+    return {
+        "format": report.format,
+        "path": str(report.path),
+        "frames": report.frames,
+        "splits": dict(splits),
+        **dict(fields or {}),
+        "unsplit_as": report.unsplit_as,
+        "unsplit": report.unsplit,
+        "notes": list(report.notes),
+        "warnings": list(report.warnings),
+    }
 
 
 def _human(n: int) -> str:

@@ -20,9 +20,18 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from labeltools._typing import FloatArray, IntArray, PathLike
+from labeltools._io import atomic_dir
+from labeltools._typing import FloatArray, PathLike
 from labeltools.errors import ConfigError, InputError
-from labeltools.exports._common import ImageFiles, image_files, inputs_of, load, prepare
+from labeltools.exports._common import (
+    Export,
+    ImageFiles,
+    image_files,
+    load,
+    prepare,
+    report_json,
+    summary_end,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -43,6 +52,7 @@ __all__ = [
     "export_json",
     "fmt",
     "frame_names",
+    "image_names",
     "images_mode",
     "place_images",
     "readme",
@@ -55,6 +65,7 @@ __all__ = [
     "start",
     "suffix",
     "world_poses",
+    "write_export",
     "write_lines",
 ]
 
@@ -253,6 +264,19 @@ def frame_names(
     return names, changed
 
 
+def image_names(
+    job: Job, *, reserved: Sequence[str] = ()
+) -> tuple[dict[int, str], tuple[str, ...]]:
+    """Every frame's image name in the export (:func:`frame_names` plus its extension).
+
+    Returns:
+        Row -> name, and the warning about frame ids that had to change (if any).
+    """
+    names, changed = frame_names(job.ds, reserved=reserved)
+    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
+    return rels, renamed_warning(changed)
+
+
 def images_mode(copy: bool) -> ImagesMode:
     return "copied" if copy else "linked"
 
@@ -348,19 +372,10 @@ def colmap_camera(k: Intrinsics) -> tuple[str, list[float]]:
 
 
 @dataclass(frozen=True)
-class Job:
+class Job(Export):
     """A dataset made ready for a pose export: splits, images checked, camera known."""
 
-    ds: Dataset
-    groups: dict[str, IntArray]
-    images: ImageFiles
     camera: OnboardCamera | None
-    unsplit_as: str | None
-    unsplit: int
-
-    @property
-    def inputs(self) -> list[Path]:
-        return inputs_of(self.ds)
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -396,7 +411,7 @@ def start(
     camera = resolve_camera(ds, onboard_camera)
     require_camera(camera, ds, format=format, intrinsics=intrinsics, mount=mount)
     ds, groups, unsplit = prepare(ds, unsplit_as=unsplit_as)
-    return Job(ds, groups, image_files(ds), camera, unsplit_as, unsplit)
+    return Job(ds, groups, image_files(ds), unsplit_as, unsplit, camera=camera)
 
 
 # ----------------------------------------------------------------------------- reports
@@ -439,31 +454,20 @@ class PoseExportReport:
         text = f"export {self.format}: {self.frames:,} frames: {parts}; "
         text += f"{self.pose} poses in {units}"
         text += "." if self.images == "none" else f"; images {self.images}."
-        if self.unsplit:
-            text += f" {self.unsplit:,} frame(s) without a split exported as {self.unsplit_as!r}."
-        for note in self.notes:
-            text += f" {note}"
-        return text
+        return text + summary_end(self)
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "format": self.format,
-            "path": str(self.path),
-            "frames": self.frames,
-            "splits": {
-                name: {"frames": s.frames, "files": list(s.files)}
-                for name, s in self.splits.items()
-            },
+        splits = {
+            name: {"frames": s.frames, "files": list(s.files)} for name, s in self.splits.items()
+        }
+        fields = {
             "pose": self.pose,
             "units": "m",
             "source_units": self.source_units,
             "images": self.images,
             "camera": self.camera,
-            "unsplit_as": self.unsplit_as,
-            "unsplit": self.unsplit,
-            "notes": list(self.notes),
-            "warnings": list(self.warnings),
         }
+        return report_json(self, splits, fields)
 
 
 def renamed_warning(changed: Sequence[tuple[str, str]]) -> tuple[str, ...]:
@@ -533,6 +537,44 @@ def export_json(
         "provenance": [{"step": st.step, "version": st.version} for st in job.ds.card.provenance],
     }
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+
+
+def write_export(
+    job: Job,
+    output: PathLike,
+    *,
+    format: str,
+    pose: PoseKind = "camera",
+    conventions: Mapping[str, str],
+    images: ImagesMode,
+    overwrite: bool,
+    write: Callable[[Path], dict[str, PoseSplit]],
+    readme_of: Callable[[dict[str, PoseSplit]], str],
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, PoseSplit]:
+    """Write a pose export: ``write(tmp)``, then ``export.json`` and ``readme_of(splits)``.
+
+    All in a temporary folder that becomes ``output`` when every file is written.
+
+    Returns:
+        What ``write`` returned: the splits (or sequences) and their files.
+    """
+    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+        splits = write(tmp)
+        (tmp / "export.json").write_text(
+            export_json(
+                job,
+                splits,
+                format=format,
+                pose=pose,
+                conventions=conventions,
+                images=images,
+                extra=extra,
+            ),
+            encoding="utf-8",
+        )
+        (tmp / "README.md").write_text(readme_of(splits), encoding="utf-8")
+    return splits
 
 
 def readme(

@@ -30,23 +30,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from labeltools._io import atomic_dir
 from labeltools._typing import PathLike
 from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
-    export_json,
     fmt,
-    frame_names,
+    image_names,
     images_mode,
     place_images,
     readme,
-    renamed_warning,
     report,
     start,
-    suffix,
     world_poses,
+    write_export,
     write_lines,
 )
 
@@ -115,12 +112,12 @@ def export_cambridge(
     )
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw = poses.q_cw
-    names, changed = frame_names(job.ds, reserved=_RESERVED)
-    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
-    splits: dict[str, PoseSplit] = {}
+    rels, renamed = image_names(job, reserved=_RESERVED)
+    images = images_mode(copy_images)
 
-    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+    def write(tmp: Path) -> dict[str, PoseSplit]:
         place_images(tmp, rels, job.images, copy=copy_images, progress=progress)
+        splits: dict[str, PoseSplit] = {}
         for split, rows in job.groups.items():
             lines = list(_HEADER)
             for i in rows.tolist():
@@ -129,19 +126,18 @@ def export_cambridge(
             name = f"dataset_{split}.txt"
             write_lines(tmp / name, lines)
             splits[split] = PoseSplit(frames=len(rows), files=(name,))
-        images = images_mode(copy_images)
-        (tmp / "export.json").write_text(
-            export_json(
-                job,
-                splits,
-                format="cambridge",
-                pose="camera",
-                conventions=CONVENTIONS,
-                images=images,
-            ),
-            encoding="utf-8",
-        )
-        (tmp / "README.md").write_text(_readme(job, splits), encoding="utf-8")
+        return splits
+
+    splits = write_export(
+        job,
+        output,
+        format="cambridge",
+        conventions=CONVENTIONS,
+        images=images,
+        overwrite=overwrite,
+        write=write,
+        readme_of=lambda s: _readme(job, s),
+    )
 
     notes = []
     if any(s not in ("train", "test") for s in splits):
@@ -154,7 +150,7 @@ def export_cambridge(
         format="cambridge",
         images=images,
         notes=notes,
-        warnings=renamed_warning(changed),
+        warnings=renamed,
     )
 
 

@@ -38,24 +38,21 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from labeltools._io import atomic_dir
 from labeltools._typing import PathLike
 from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
     colmap_camera,
-    export_json,
     fmt,
-    frame_names,
+    image_names,
     images_mode,
     place_images,
     readme,
-    renamed_warning,
     report,
     start,
-    suffix,
     world_poses,
+    write_export,
     write_lines,
 )
 
@@ -114,13 +111,12 @@ def export_colmap(
     camera_line = " ".join([model, str(k.width), str(k.height), *(fmt(v) for v in params)])
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw, t_cw = poses.q_cw, poses.t_cw
-    names, changed = frame_names(job.ds)
-    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
-    splits: dict[str, PoseSplit] = {}
+    rels, renamed = image_names(job)
     images = images_mode(copy_images)
 
-    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+    def write(tmp: Path) -> dict[str, PoseSplit]:
         place_images(tmp / "images", rels, job.images, copy=copy_images, progress=progress)
+        splits: dict[str, PoseSplit] = {}
         for split, rows in job.groups.items():
             model_dir = f"sparse/{split}"
             cams = [
@@ -155,22 +151,21 @@ def export_colmap(
                 write_lines(tmp / query, [f"{rels[i]} {camera_line}" for i in rows.tolist()])
                 files.append(query)
             splits[split] = PoseSplit(frames=len(rows), files=tuple(files))
-        (tmp / "export.json").write_text(
-            export_json(
-                job,
-                splits,
-                format="colmap",
-                pose="camera",
-                conventions=CONVENTIONS,
-                images=images,
-                extra={"colmap_camera": camera_line},
-            ),
-            encoding="utf-8",
-        )
-        (tmp / "README.md").write_text(_readme(job, splits), encoding="utf-8")
+        return splits
 
+    splits = write_export(
+        job,
+        output,
+        format="colmap",
+        conventions=CONVENTIONS,
+        images=images,
+        overwrite=overwrite,
+        write=write,
+        readme_of=lambda s: _readme(job, s),
+        extra={"colmap_camera": camera_line},
+    )
     return Path(output), report(
-        job, output, splits, format="colmap", images=images, warnings=renamed_warning(changed)
+        job, output, splits, format="colmap", images=images, warnings=renamed
     )
 
 

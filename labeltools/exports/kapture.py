@@ -36,7 +36,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from labeltools._io import atomic_dir
 from labeltools._typing import PathLike
 from labeltools.errors import InputError
 from labeltools.exports._poses import (
@@ -44,17 +43,15 @@ from labeltools.exports._poses import (
     PoseExportReport,
     PoseSplit,
     colmap_camera,
-    export_json,
     fmt,
-    frame_names,
+    image_names,
     images_mode,
     place_images,
     readme,
-    renamed_warning,
     report,
     start,
-    suffix,
     world_poses,
+    write_export,
     write_lines,
 )
 
@@ -135,12 +132,11 @@ def export_kapture(
     )
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw, t_cw = poses.q_cw, poses.t_cw
-    names, changed = frame_names(job.ds)
-    rels = {i: names[i] + suffix(job.images, i) for i in range(len(names))}
-    splits: dict[str, PoseSplit] = {}
+    rels, renamed = image_names(job)
     images = images_mode(copy_images)
 
-    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+    def write(tmp: Path) -> dict[str, PoseSplit]:
+        splits: dict[str, PoseSplit] = {}
         for split, rows in job.groups.items():
             base = tmp / folders[split] / "sensors"
             mine = {i: rels[i] for i in rows.tolist()}
@@ -164,22 +160,21 @@ def export_kapture(
             splits[split] = PoseSplit(
                 frames=len(rows), files=tuple(f"{prefix}/{f}" for f in written)
             )
-        (tmp / "export.json").write_text(
-            export_json(
-                job,
-                splits,
-                format="kapture",
-                pose="camera",
-                conventions=CONVENTIONS,
-                images=images,
-                extra={"kaptures": folders, "sensor": sensor},
-            ),
-            encoding="utf-8",
-        )
-        (tmp / "README.md").write_text(_readme(job, splits, folders), encoding="utf-8")
+        return splits
 
+    splits = write_export(
+        job,
+        output,
+        format="kapture",
+        conventions=CONVENTIONS,
+        images=images,
+        overwrite=overwrite,
+        write=write,
+        readme_of=lambda s: _readme(job, s, folders),
+        extra={"kaptures": folders, "sensor": sensor},
+    )
     return Path(output), report(
-        job, output, splits, format="kapture", images=images, warnings=renamed_warning(changed)
+        job, output, splits, format="kapture", images=images, warnings=renamed
     )
 
 

@@ -33,13 +33,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from labeltools._io import atomic_dir
 from labeltools._typing import PathLike
 from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
-    export_json,
     fmt,
     images_mode,
     place_images,
@@ -48,6 +46,7 @@ from labeltools.exports._poses import (
     start,
     suffix,
     world_poses,
+    write_export,
     write_lines,
 )
 
@@ -110,10 +109,13 @@ def export_7scenes(
     for num, _, _, members in folders:
         for k, i in enumerate(members):
             rels[i] = f"seq-{num:02d}/frame-{k:06d}.color{suffix(job.images, i)}"
-    splits: dict[str, PoseSplit] = {}
     images = images_mode(copy_images)
+    mapping: dict[str, Any] = {
+        f"seq-{num:02d}": {"sequence": seq, "split": split, "frames": len(members)}
+        for num, seq, split, members in folders
+    }
 
-    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+    def write(tmp: Path) -> dict[str, PoseSplit]:
         place_images(
             tmp, dict(sorted(rels.items())), job.images, copy=copy_images, progress=progress
         )
@@ -123,6 +125,7 @@ def export_7scenes(
             m[:3, 3] = poses.centre[i]
             pose_rel = rel.rsplit(".color", 1)[0] + ".pose.txt"
             write_lines(tmp / pose_rel, [" ".join(fmt(v) for v in row) for row in m])
+        splits: dict[str, PoseSplit] = {}
         for split in job.groups:
             mine = [(num, seq) for num, seq, s, _ in folders if s == split]
             name = split_file(split)
@@ -131,23 +134,19 @@ def export_7scenes(
                 frames=len(job.groups[split]),
                 files=(name, *(f"seq-{num:02d}" for num, _ in mine)),
             )
-        mapping: dict[str, Any] = {
-            f"seq-{num:02d}": {"sequence": seq, "split": split, "frames": len(members)}
-            for num, seq, split, members in folders
-        }
-        (tmp / "export.json").write_text(
-            export_json(
-                job,
-                splits,
-                format="7scenes",
-                pose="camera",
-                conventions=CONVENTIONS,
-                images=images,
-                extra={"sequences": mapping},
-            ),
-            encoding="utf-8",
-        )
-        (tmp / "README.md").write_text(_readme(job, splits, mapping), encoding="utf-8")
+        return splits
+
+    splits = write_export(
+        job,
+        output,
+        format="7scenes",
+        conventions=CONVENTIONS,
+        images=images,
+        overwrite=overwrite,
+        write=write,
+        readme_of=lambda s: _readme(job, s, mapping),
+        extra={"sequences": mapping},
+    )
 
     warnings = []
     exts = {suffix(job.images, i) for i in rels}

@@ -34,7 +34,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from labeltools._io import atomic_dir
 from labeltools._typing import PathLike
 from labeltools.errors import InputError, ParameterError
 from labeltools.exports._common import ImageFiles, load
@@ -44,7 +43,6 @@ from labeltools.exports._poses import (
     PoseKind,
     PoseSplit,
     describe_where,
-    export_json,
     fmt,
     readme,
     report,
@@ -53,6 +51,7 @@ from labeltools.exports._poses import (
     safe_name,
     seconds,
     world_poses,
+    write_export,
     write_lines,
 )
 
@@ -149,11 +148,11 @@ def export_tum(
     order = list(dict.fromkeys(seqs.tolist()))
     files = _file_names(order)
     no_images = ImageFiles(paths=[], sizes=np.zeros(0, dtype=np.int64))
-    job = Job(ds, {}, no_images, camera, None, 0)
-    splits: dict[str, PoseSplit] = {}
+    job = Job(ds, {}, no_images, None, 0, camera=camera)
     repeated: list[str] = []
 
-    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
+    def write(tmp: Path) -> dict[str, PoseSplit]:
+        splits: dict[str, PoseSplit] = {}
         for seq in order:
             rows = np.flatnonzero(seqs == seq)
             rows = rows[np.argsort(t_ns[rows], kind="stable")]
@@ -169,25 +168,26 @@ def export_tum(
             splits[seq] = PoseSplit(frames=len(rows), files=(files[seq],))
             if progress is not None:
                 progress(len(rows))
-        conventions = {
-            **CONVENTIONS,
-            "pose": "robot body to world"
-            if pose == "body"
-            else "onboard camera (OpenCV optical frame: x right, y down, z forward) to world",
-        }
-        (tmp / "export.json").write_text(
-            export_json(
-                job,
-                splits,
-                format="tum",
-                pose=pose,
-                conventions=conventions,
-                images="none",
-                extra={"files": {files[s]: s for s in order}},
-            ),
-            encoding="utf-8",
-        )
-        (tmp / "README.md").write_text(_readme(job, splits, pose), encoding="utf-8")
+        return splits
+
+    conventions = {
+        **CONVENTIONS,
+        "pose": "robot body to world"
+        if pose == "body"
+        else "onboard camera (OpenCV optical frame: x right, y down, z forward) to world",
+    }
+    splits = write_export(
+        job,
+        output,
+        format="tum",
+        pose=pose,
+        conventions=conventions,
+        images="none",
+        overwrite=overwrite,
+        write=write,
+        readme_of=lambda s: _readme(job, s, pose),
+        extra={"files": {files[s]: s for s in order}},
+    )
 
     warnings = []
     if repeated:

@@ -13,6 +13,7 @@ correctly rounded string-to-number casts) over the whole listing at once. Every
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -55,6 +56,7 @@ __all__ = [
     "raise_or_skip",
     "read_listing",
     "scan_dir",
+    "scene_step",
     "split_fields",
     "to_float",
     "write_import",
@@ -397,6 +399,38 @@ class ImportStep:
     """Further poses tables written beside ``frames.parquet`` (file name -> table)."""
     camera: OnboardCamera | None = None
     """The camera the images are from (the card's ``onboard_camera``), when the source says."""
+
+
+def scene_step(
+    scenedir: PathLike,
+    report: ImportReport,
+    opts: Any,
+    *,
+    step: str,
+    title: str,
+    name: str | None,
+    columns: Mapping[str, str],
+    source: str,
+    facts: Mapping[str, Any],
+    camera: OnboardCamera,
+) -> ImportStep:
+    """The :class:`ImportStep` of a one-scene import (Cambridge, 7-Scenes) from ``scenedir``.
+
+    The card is named ``name`` or ``"<title> <scene folder name>"``; the parameters are the
+    scene directory then the options (a dataclass); the inputs are the listings the report
+    read and the tree is the scene; ``extra`` is ``source_dataset``, ``scene``, then ``facts``.
+    """
+    scene = Path(scenedir).resolve().name
+    return ImportStep(
+        step=step,
+        name=name or f"{title} {scene}",
+        parameters={"scenedir": str(scenedir), **dataclasses.asdict(opts)},
+        inputs=report.inputs,
+        trees=[scenedir],
+        columns=columns,
+        extra={"source_dataset": source, "scene": scene, **facts},
+        camera=camera,
+    )
 
 
 def write_import(

@@ -41,7 +41,6 @@ from labeltools.errors import InputError
 from labeltools.importers._common import (
     NUMBER,
     DirScan,
-    ImportStep,
     as_mask,
     categorical,
     category_counts,
@@ -57,6 +56,7 @@ from labeltools.importers._common import (
     raise_or_skip,
     read_listing,
     scan_dir,
+    scene_step,
     split_fields,
     to_float,
     write_import,
@@ -520,17 +520,16 @@ def import_cambridge(
         max_abs_position=max_abs_position, skip_bad_lines=skip_bad_lines,
     )  # fmt: skip
     frames, report = _parse(Path(scenedir), opts)
-    scene = Path(scenedir).resolve().name
-    step = ImportStep(
+    step = scene_step(
+        scenedir,
+        report,
+        opts,
         step="import cambridge",
-        name=name or f"Cambridge Landmarks {scene}",
-        parameters={"scenedir": str(scenedir), **dataclasses.asdict(opts)},
-        inputs=report.inputs,
-        trees=[scenedir],
+        title="Cambridge Landmarks",
+        name=name,
         columns=COLUMN_DOCS,
-        extra={
-            "source_dataset": "Cambridge Landmarks (Kendall, Grimes, Cipolla, PoseNet, ICCV 2015)",
-            "scene": scene,
+        source="Cambridge Landmarks (Kendall, Grimes, Cipolla, PoseNet, ICCV 2015)",
+        facts={
             "image_paths": "absolute, into the scene directory (images are not copied)",
             "pose": "x y z = camera centre in the scene's SfM frame; quaternion = camera-to-"
             "world R_wc = R(WPQR)^T; the camera looks along its +z (OpenCV/VisualSFM)",

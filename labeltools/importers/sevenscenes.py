@@ -29,7 +29,6 @@ from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.importers._common import (
     NUMBER,
-    ImportStep,
     as_mask,
     categorical,
     category_counts,
@@ -42,6 +41,7 @@ from labeltools.importers._common import (
     raise_or_skip,
     read_listing,
     scan_dir,
+    scene_step,
     to_float,
     write_import,
 )
@@ -503,17 +503,16 @@ def import_7scenes(
     """
     opts = SevenScenesOptions(require_images=require_images, skip_bad_lines=skip_bad_lines)
     frames, report = _parse(Path(scenedir), opts)
-    scene = Path(scenedir).resolve().name
-    step = ImportStep(
+    step = scene_step(
+        scenedir,
+        report,
+        opts,
         step="import 7scenes",
-        name=name or f"7-Scenes {scene}",
-        parameters={"scenedir": str(scenedir), **dataclasses.asdict(opts)},
-        inputs=report.inputs,
-        trees=[scenedir],
+        title="7-Scenes",
+        name=name,
         columns=COLUMN_DOCS,
-        extra={
-            "source_dataset": "Microsoft 7-Scenes (Shotton et al., CVPR 2013)",
-            "scene": scene,
+        source="Microsoft 7-Scenes (Shotton et al., CVPR 2013)",
+        facts={
             "image_paths": "absolute, to frame-XXXXXX.color.png in the scene tree (not copied)",
             "pose": "camera-to-world 4x4 from frame-XXXXXX.pose.txt; camera looks along +z",
             "world_up": "not z: the KinectFusion world frame has y roughly down; yaw is the "

@@ -24,41 +24,15 @@ import numpy as np
 from labeltools._typing import BoolArray, FloatArray, PathLike
 from labeltools.arena import AnchorSpec, ArenaSpec, CameraSpec, RobotSpec, load_arena
 from labeltools.errors import ParameterError, TrackingError
-from labeltools.rig.plan_report import (
-    ANCHOR_SPREAD_MIN,
-    HEATMAP_PNG,
-    MARKER_PX_GAIN,
-    MARKER_PX_MIN,
-    PLAN_JSON,
-    TILT_MAX_DEG,
-    TRACKED_MIN,
-    PlanReport,
-    PlanView,
-    _advice,
-    heatmap_note,
-    write_plan,
-)
+from labeltools.rig import plan_report
+from labeltools.rig.plan_report import *  # noqa: F403  (re-exported: they were here first)
+from labeltools.rig.plan_report import PlanReport, PlanView, _advice
 
 if TYPE_CHECKING:
     from labeltools.synth.scene import SynthCamera
 
-__all__ = [
-    "ANCHOR_SPREAD_MIN",
-    "HEATMAP_PNG",
-    "MARKER_PX_GAIN",
-    "MARKER_PX_MIN",
-    "PLAN_JSON",
-    "TILT_MAX_DEG",
-    "TRACKED_MIN",
-    "PlanOptions",
-    "PlanReport",
-    "PlanView",
-    "heatmap_note",
-    "plan_rig",
-    "rig_camera",
-    "sweep_poses",
-    "write_plan",
-]
+__all__ = ["PlanOptions", "plan_rig", "rig_camera", "sweep_poses"]
+__all__ += plan_report.__all__
 
 _PER_MM = {"mm": 1.0, "m": 0.001}
 _ROBOT_REACH = 106.0

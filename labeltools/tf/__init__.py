@@ -18,32 +18,10 @@ the parent frame and its rotation takes child coordinates into the parent frame,
 
 from __future__ import annotations
 
+from labeltools.tf import records
 from labeltools.tf.kernels import planar_columns
-from labeltools.tf.records import (
-    DEFAULT_MAX_GAP_NS,
-    QUAT_TOLERANCE,
-    EdgeKey,
-    Missing,
-    NonFinite,
-    TfEdge,
-    TfLookup,
-    TfLookupError,
-    TfReason,
-    TfStep,
-)
+from labeltools.tf.records import *  # noqa: F403  (the names of records.__all__)
 from labeltools.tf.tree import TfTree
 
-__all__ = [
-    "DEFAULT_MAX_GAP_NS",
-    "QUAT_TOLERANCE",
-    "EdgeKey",
-    "Missing",
-    "NonFinite",
-    "TfEdge",
-    "TfLookup",
-    "TfLookupError",
-    "TfReason",
-    "TfStep",
-    "TfTree",
-    "planar_columns",
-]
+__all__ = ["TfTree", "planar_columns"]
+__all__ += records.__all__
