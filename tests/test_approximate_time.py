@@ -23,6 +23,7 @@ from labeltools.sync import (
     MatchFields,
     MatchOptions,
     approximate,
+    approximate_batch,
     approximate_time,
 )
 from labeltools.sync.options import match_options
@@ -428,6 +429,266 @@ def test_huge_span_falls_back_to_reference() -> None:
     a = [-(1 << 62), 0, 1 << 62]
     b = [1, 1 << 62]
     assert approximate_time([a, b], flush=True).tolist() == reference([a, b], flush=True)
+
+
+# ---- bounded queues: the certified two-topic path vs the reference ----------------------
+
+
+def periodic(rng: np.random.Generator, n: int, period: int, *, drop: float = 0.0) -> list[int]:
+    """A jittered periodic stream (jitter up to one period), some messages dropped."""
+    s = np.arange(n) * period + rng.integers(-period, period + 1, n)
+    out: list[int] = np.sort(s[rng.random(n) >= drop]).tolist()
+    return out
+
+
+@given(topic, topic, st.integers(1, 8), age, maybe_interval, bounds, st.booleans())
+def test_bounded_two_topic_path_equals_reference(
+    a: list[int],
+    b: list[int],
+    queue_size: int,
+    age_penalty: float,
+    max_interval: int | None,
+    lower: list[int] | None,
+    flush: bool,
+) -> None:
+    opts: dict[str, object] = {
+        "queue_size": queue_size,
+        "age_penalty": age_penalty,
+        "max_interval_ns": max_interval,
+        "lower_bounds_ns": lower,
+    }
+    got = approximate_time([a, b], flush=flush, **opts)  # type: ignore[arg-type]
+    assert got.tolist() == reference([a, b], flush=flush, **opts)
+
+
+def test_queue_bound_certificate_is_used_and_sound_on_seeded_streams() -> None:
+    """Periodic streams with drops: the certificate must hold often, and sometimes with no
+    room to spare (one slot less changes the reference's sets), and always be right."""
+    rng = np.random.default_rng(20261217)
+    n_holds = n_tight = 0
+    for _ in range(400):
+        m = int(rng.integers(5, 40))
+        pa, pb = int(rng.integers(2, 10)), int(rng.integers(2, 10))
+        drop = float(rng.choice([0.0, 0.1, 0.3]))
+        a = periodic(rng, m, pa, drop=drop)
+        b = periodic(rng, m * pa // pb + 1, pb, drop=drop)
+        if not a or not b:
+            continue
+        q = int(rng.integers(1, 7))
+        opts: dict[str, object] = {
+            "age_penalty": float(rng.choice([0.0, 0.1, 0.5])),
+            "max_interval_ns": None if rng.random() < 0.6 else int(rng.integers(0, 3 * pa)),
+        }
+        flush = bool(rng.random() < 0.5)
+        want = reference([a, b], flush=flush, queue_size=q, **opts)
+        got = approximate_time([a, b], flush=flush, queue_size=q, **opts)  # type: ignore[arg-type]
+        assert got.tolist() == want, (a, b, q, opts, flush)
+        ref = ApproximateTime(2, **opts)  # type: ignore[arg-type]
+        res = approximate_batch.two_topics(
+            np.array(a),
+            np.array(b),
+            k=(ref._k_num, ref._k_den),
+            max_interval=ref._max_interval,
+            lower=(0, 0),
+            flush=flush,
+        )
+        if approximate_batch.queue_bound_holds(res, q, flush=flush):
+            n_holds += 1
+            assert res.sets.tolist() == want
+            if q > 1:
+                smaller = reference([a, b], flush=flush, queue_size=q - 1, **opts)
+                n_tight += smaller != want
+    assert n_holds > 80
+    assert n_tight > 5
+
+
+def test_bounded_queue_takes_the_fast_path_on_realistic_streams(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    rng = np.random.default_rng(4)
+    base = 1_700_000_000 * S
+    img = np.sort(base + np.arange(300) * 33_333_333 + rng.integers(-3_000_000, 3_000_000, 300))
+    odo = np.sort(base + np.arange(1000) * 10_000_000 + rng.integers(-500_000, 500_000, 1000))
+    stamps = [img.tolist(), odo.tolist()]
+    want = {q: reference(stamps, flush=True, queue_size=q) for q in (1, 10)}
+    assert approximate_time([img, odo], flush=True, queue_size=1).tolist() == want[1]
+    monkeypatch.setattr(approximate, "run_reference", lambda *a, **k: pytest.fail("slow path"))
+    assert approximate_time([img, odo], flush=True, queue_size=10).tolist() == want[10]
+    monkeypatch.setattr(approximate, "_reference_stretch", lambda *a, **k: pytest.fail("ref"))
+    with pytest.raises(pytest.fail.Exception, match="ref"):
+        approximate_time([img, odo], queue_size=1)  # the bound binds: not certified
+
+
+def test_queue_bound_certificate_counts_the_flush_message() -> None:
+    # (1, 0) waits for a later message of topic 1; the flush's late message of topic 0
+    # arrives first and, with a queue of 1, pushes message 1 ns out.
+    a, b = [1], [0]
+    assert reference([a, b], flush=True, queue_size=1) == []
+    assert reference([a, b], flush=True) == [[0, 0]]
+    for q in (1, 2):
+        got = approximate_time([a, b], flush=True, queue_size=q).tolist()
+        assert got == reference([a, b], flush=True, queue_size=q)
+
+
+def test_bounded_queue_cuts_between_closed_form_and_reference(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Regular streams with a few bursts: the queue bound binds only at the bursts, so the
+    reference must run there and only there, and the parts must join up exactly."""
+    rng = np.random.default_rng(8)
+    stretches: list[int] = []
+    real = approximate._reference_stretch
+
+    def counting(*args: object, **kwargs: object) -> object:
+        sets, cut = real(*args, **kwargs)  # type: ignore[arg-type]
+        stretches.append(-1 if cut is None else sum(cut))
+        return sets, cut
+
+    monkeypatch.setattr(approximate, "_reference_stretch", counting)
+    by_reference = total = 0
+    for case in range(16):
+        n = 1200
+        a = np.sort(np.arange(n) * 10 + rng.integers(-3, 4, n))
+        bursts = [c + np.arange(6) for c in rng.integers(0, n * 10, 3)]
+        b = np.sort(np.concatenate([np.arange(n) * 10 + 5 + rng.integers(-3, 4, n), *bursts]))
+        opts: dict[str, object] = {
+            "queue_size": int(rng.integers(2, 5)),
+            "max_interval_ns": None if case % 3 else 8,
+            "age_penalty": float(rng.choice([0.0, 0.1])),
+        }
+        stretches.clear()
+        flush = bool(case % 2)
+        got = approximate_time([a, b], flush=flush, **opts)  # type: ignore[arg-type]
+        assert got.tolist() == reference([a.tolist(), b.tolist()], flush=flush, **opts)
+        assert stretches  # the bound binds somewhere
+        by_reference += sum(v for v in stretches if v > 0)
+        total += a.size + b.size
+    assert by_reference < total // 2  # and most of the input went the closed-form way
+
+
+def test_reference_cut_points() -> None:
+    s = ApproximateTime(2, queue_size=2, age_penalty=0.5)
+    assert s._cut() == (0, 0)
+    s.add(1, 0)
+    assert s._cut() == (0, 0)  # topic 0 empty: a new instance fed b_0 is in this state
+    s.add(0, 5)  # candidate (0, 0) waits for topic 1's next message
+    assert s._cut() is None
+    assert s.add(1, 9) == [(0, 0)]  # (9 - 5) * 1.5 >= 5 - 0: not replaced
+    assert s._cut() == (1, 1)  # b_1 (9 ns) still queued
+    s.add(1, 10)
+    s.add(1, 11)  # queue 1 overflows: b_1 is dropped
+    assert s.queue_drops == (0, 1)
+    assert s._cut() is None  # a new instance would not know of the drop
+
+
+# ---- more than two topics: the sweep vs the reference ----------------------------------
+
+
+@given(
+    st.lists(topic, min_size=3, max_size=4),
+    age,
+    maybe_interval,
+    st.none() | st.integers(0, 15),
+    st.booleans(),
+)
+def test_sweep_equals_reference(
+    stamps: list[list[int]],
+    age_penalty: float,
+    max_interval: int | None,
+    lower: int | None,
+    flush: bool,
+) -> None:
+    opts: dict[str, object] = {
+        "age_penalty": age_penalty,
+        "max_interval_ns": max_interval,
+        "lower_bounds_ns": lower,
+    }
+    got = approximate_time(stamps, flush=flush, **opts)  # type: ignore[arg-type]
+    assert got.tolist() == reference(stamps, flush=flush, **opts)
+
+
+def test_sweep_equals_reference_on_seeded_streams(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Jitter, drops, bursts of duplicates, ties, bounds, intervals, flush; 3-5 topics."""
+    rng = np.random.default_rng(20261218)
+    cases = []
+    for _ in range(500):
+        n = int(rng.integers(3, 6))
+        stamps = []
+        for _ in range(n):
+            s = periodic(rng, int(rng.integers(1, 30)), int(rng.integers(1, 12)), drop=0.2)
+            if s and rng.random() < 0.3:
+                s = sorted(s + rng.choice(s, size=min(4, len(s))).tolist())  # a burst
+            stamps.append(s)
+        opts: dict[str, object] = {
+            "age_penalty": float(rng.choice([0.0, 0.1, 0.25, 1.0])),
+            "max_interval_ns": None if rng.random() < 0.5 else int(rng.integers(0, 20)),
+            "lower_bounds_ns": None if rng.random() < 0.5 else [0] * n,
+        }
+        flush = bool(rng.random() < 0.5)
+        cases.append((stamps, opts, flush, reference(stamps, flush=flush, **opts)))
+    monkeypatch.setattr(approximate, "run_reference", lambda *a, **k: pytest.fail("slow path"))
+    for stamps, opts, flush, want in cases:
+        got = approximate_time(stamps, flush=flush, **opts)  # type: ignore[arg-type]
+        assert got.tolist() == want, (stamps, opts, flush)
+
+
+@given(
+    st.lists(
+        st.lists(st.integers(-(10**6), 10**6), min_size=1, max_size=20).map(sorted),
+        min_size=2,
+        max_size=3,
+    ),
+    st.none() | st.integers(1, 4),
+    st.booleans(),
+)
+def test_new_paths_at_epoch_scale(
+    stamps: list[list[int]], queue_size: int | None, flush: bool
+) -> None:
+    # Bounded two-topic and unbounded three-topic inputs near 1.7e18 ns, spread to 1e3 s.
+    base = 1_700_000_000 * S
+    big = [[base + v * 1_000_000 for v in s] for s in stamps]
+    if len(big) == 3:
+        queue_size = None
+    got = approximate_time(big, queue_size=queue_size, flush=flush).tolist()
+    assert got == reference(big, queue_size=queue_size, flush=flush)
+
+
+def test_sweep_sees_the_queues_as_they_were_at_the_end_of_input() -> None:
+    # Topic 0 ends at 1 ns. When the reference sets it aside, topic 1's next message (11 ns)
+    # has not arrived, and with its virtual stand-in the set (1, 1, 3) is not proved
+    # optimal; with the real message it would be.
+    stamps, lower = [[1], [1, 11], [3]], [2, 0, 2]
+    assert reference(stamps, lower_bounds_ns=lower) == []
+    assert approximate_time(stamps, lower_bounds_ns=lower).tolist() == []
+    assert approximate_time(stamps, lower_bounds_ns=lower, flush=True).tolist() == reference(
+        stamps, lower_bounds_ns=lower, flush=True
+    )
+
+
+def test_sweep_on_realistic_streams(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(5)
+    base = 1_700_000_000 * S
+    cam = np.sort(base + np.arange(300) * 33_333_333 + rng.integers(-3_000_000, 3_000_000, 300))
+    odo = np.sort(base + np.arange(1000) * 10_000_000 + rng.integers(-500_000, 500_000, 1000))
+    cam2 = cam + rng.integers(5_000_000, 9_000_000, 300)
+    stamps = [cam.tolist(), odo.tolist(), np.sort(cam2).tolist()]
+    want = reference(stamps, flush=True)
+    narrow = reference(stamps, max_interval_ns=8_000_000)
+    monkeypatch.setattr(approximate, "run_reference", lambda *a, **k: pytest.fail("slow path"))
+    assert approximate_time(stamps, flush=True).tolist() == want
+    assert approximate_time(stamps, max_interval_ns=8_000_000).tolist() == narrow
+    assert len(want) > 250
+
+
+def test_sweep_is_not_used_where_it_does_not_apply(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Bounded queues and violated lower bounds go through the reference.
+    stamps = [[0, 1, 10], [5], [6]]
+    monkeypatch.setattr(approximate, "sweep", lambda *a, **k: pytest.fail("sweep"))
+    for opts in ({"queue_size": 1}, {"lower_bounds_ns": [4, 0, 0]}):
+        got = approximate_time(stamps, **opts)
+        assert got.tolist() == reference(stamps, **opts)
+    with pytest.raises(pytest.fail.Exception, match="sweep"):
+        approximate_time(stamps)
 
 
 # ---- properties of the policy ---------------------------------------------------------

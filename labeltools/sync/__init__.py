@@ -1,8 +1,9 @@
 """Time synchronisation: ApproximateTime matching (ROS ``message_filters`` semantics), pose
 interpolation, clock offsets (``stamps``) and the image–pose matching options (``options``).
 
-``approximate`` keeps the event reference and the two-topic fast path together (they are
-tested against each other); ``interpolation`` holds the interpolators.
+``approximate`` keeps the event reference and dispatches whole arrays to the paths that are
+tested against it (``approximate_batch``: two topics; ``approximate_sweep``: more);
+``interpolation`` holds the interpolators.
 """
 
 from __future__ import annotations

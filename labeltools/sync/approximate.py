@@ -1,17 +1,19 @@
 """ApproximateTime: the ROS ``message_filters`` policy, as an event API and on whole arrays.
 
 :class:`ApproximateTime` is the reference: a faithful re-implementation of the C++ policy,
-fed one message at a time. :func:`approximate_time` matches whole streams; with two topics
-and unbounded queues it takes a closed-form path (:func:`fast_path_applies`) that returns
-exactly what the reference returns (they are tested against each other), otherwise it runs
-the reference itself (:func:`run_reference`).
+fed one message at a time. :func:`approximate_time` matches whole streams, through paths
+that return exactly what the reference returns (they are tested against each other) where
+they apply (:func:`fast_path_applies`): two topics take the closed form of
+:mod:`labeltools.sync.approximate_batch` (with a bounded queue, wherever the bound is
+proved not to bind, and the reference around the places where it may); more topics with
+unbounded queues take the sweep of :mod:`labeltools.sync.approximate_sweep`. Every other
+case runs the reference itself (:func:`run_reference`).
 
 All times are int64 nanoseconds and all arithmetic on them is exact integer arithmetic.
 """
 
 from __future__ import annotations
 
-import bisect
 import logging
 from collections import deque
 from collections.abc import Sequence
@@ -21,8 +23,16 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from labeltools._typing import BoolArray, IntArray
+from labeltools._typing import IntArray
 from labeltools.errors import InputError, ParameterError
+from labeltools.sync.approximate_batch import (
+    TwoTopics,
+    first_overflow,
+    last_cut,
+    queue_bound_holds,
+    two_topics,
+)
+from labeltools.sync.approximate_sweep import sweep
 from labeltools.sync.stamps import (
     INT64_MAX,
     INT64_MIN,
@@ -107,6 +117,7 @@ class ApproximateTime:
     """
 
     __slots__ = (
+        "_age_penalty",
         "_cand",
         "_cand_end",
         "_cand_start",
@@ -170,6 +181,7 @@ class ApproximateTime:
 
         self._n = n
         self._queue_size = queue_size
+        self._age_penalty = ap
         # The scale factor exactly as C++ computes it: the double (1 + age_penalty).
         self._k_num, self._k_den = Fraction(1.0 + ap).as_integer_ratio()
         self._max_interval = max_interval_ns
@@ -255,6 +267,19 @@ class ApproximateTime:
         return [m for m in out if all(i < c for i, c in zip(m, real, strict=True))]
 
     # ---- the policy ---------------------------------------------------------------------
+
+    def _cut(self) -> tuple[int, ...] | None:
+        """Where a new instance could take over, if it can now: no search under way,
+        nothing dropped, some queue empty. Then per topic the index of the oldest message
+        still queued (or the next to come): fed those and the rest, a new instance
+        publishes what this one would."""
+        if self._pivot is not None or any(self._past) or any(self._has_dropped):
+            return None
+        if all(self._deques):
+            return None
+        return tuple(
+            dq[0][1] if dq else c for dq, c in zip(self._deques, self._counts, strict=True)
+        )
 
     def _add(self, i: int, stamp: int) -> list[tuple[int, ...]]:
         out = self._out = []
@@ -463,11 +488,14 @@ def approximate_time(
     taken to be stamp order; messages with equal stamps arrive in topic order (lower
     topic first), and within a topic in array order. The options mean the same as there.
 
-    Two topics with ``queue_size=None`` go through a specialised path (vectorised
-    precomputation, then one short step per run of consecutive sets with the same pivot
-    topic) that returns exactly what the event implementation returns; every other case
-    runs the event implementation itself. To reproduce a live system's arrival order,
-    which matters with a bounded queue, feed :class:`ApproximateTime` directly.
+    Two topics go through a specialised path (vectorised precomputation, then one short
+    step per run of consecutive sets with the same pivot topic); with a ``queue_size``,
+    it is used where the queues provably never exceed it, and the event implementation
+    runs around the places where they may. More topics with ``queue_size=None`` go
+    through an offline sweep. Both return exactly what the event implementation returns;
+    every other case (more topics with a bounded queue, violated lower bounds) runs the
+    event implementation itself. To reproduce a live system's arrival order, which
+    matters with a bounded queue, feed :class:`ApproximateTime` directly.
 
     Args:
         stamps_per_topic: one 1-D integer array of stamps (ns) per topic, each
@@ -502,8 +530,8 @@ def approximate_time(
         _check_sorted(s, t)
     if any(s.size == 0 for s in topics):
         return np.zeros((0, n), dtype=np.int64)  # a set needs a message of every topic
-    if n == 2 and queue_size is None and fast_path_applies(topics, ref._lower):
-        return _two_topics(
+    if n == 2 and fast_path_applies(topics, ref._lower):
+        res = two_topics(
             topics[0],
             topics[1],
             k=(ref._k_num, ref._k_den),
@@ -511,7 +539,120 @@ def approximate_time(
             lower=(ref._lower[0], ref._lower[1]),
             flush=flush,
         )
+        if queue_size is None or queue_bound_holds(res, queue_size, flush=flush):
+            return res.sets
+        return _bounded_pair(
+            topics[0], topics[1], ref=ref, queue_size=queue_size, first=res, flush=flush
+        )
+    elif queue_size is None and fast_path_applies(topics, ref._lower):
+        return sweep(
+            topics,
+            k=(ref._k_num, ref._k_den),
+            max_interval=ref._max_interval,
+            lower=ref._lower,
+            flush=flush,
+        )
     return run_reference(ref, topics, flush=flush)
+
+
+def _bounded_pair(
+    a: IntArray,
+    b: IntArray,
+    *,
+    ref: ApproximateTime,
+    queue_size: int,
+    first: TwoTopics,
+    flush: bool,
+) -> IntArray:
+    """Two topics with a bounded queue: the unbounded closed form wherever the bound is
+    proved not to bind (:func:`first_overflow`), the reference around the places where it
+    may.
+
+    The input is cut where a new policy fed the rest would publish what the single run
+    publishes (:func:`last_cut` on the closed-form side, :meth:`ApproximateTime._cut` on
+    the reference side); each part is matched by a new policy with ``ref``'s options.
+    ``first``: the closed form on the whole input.
+    """
+    qs = queue_size
+    parts: list[IntArray] = []
+    i0 = j0 = 0
+    res: TwoTopics | None = first
+    patience = 0
+    while i0 < a.size and j0 < b.size:
+        sa, sb = a[i0:], b[j0:]
+        if res is None:
+            res = two_topics(
+                sa,
+                sb,
+                k=(ref._k_num, ref._k_den),
+                max_interval=ref._max_interval,
+                lower=(ref._lower[0], ref._lower[1]),
+                flush=flush,
+            )
+        over = first_overflow(res, qs, flush=flush)
+        if over is None:
+            parts.append(res.sets + np.array([i0, j0]))
+            break
+        progress = 0
+        if (s := last_cut(res, over)) is not None:
+            x, y = (int(v) for v in res.sets[s])
+            parts.append(res.sets[: s + 1] + np.array([i0, j0]))
+            i0, j0, over, progress = i0 + x + 1, j0 + y + 1, over - x - y - 2, x + y + 2
+        res = None
+        # The reference runs past the possible overflow, and longer while cutting keeps
+        # failing (a closed-form attempt costs about as much as the reference on 1/64 of
+        # the rest); where the bound binds densely cutting cannot pay, so after three
+        # attempts in a row that got nowhere the reference takes the rest.
+        cost = (sa.size + sb.size) // 64
+        patience = 0 if progress > cost else patience + 1
+        least = max(over, 0) + 1 + (max(cost, 256) << patience)
+        if patience > 2:
+            least = a.size + b.size
+        fresh = ApproximateTime(
+            2,
+            queue_size=qs,
+            age_penalty=ref._age_penalty,
+            max_interval_ns=ref._max_interval,
+            lower_bounds_ns=ref._lower,
+        )
+        sets, cut = _reference_stretch(fresh, a[i0:], b[j0:], least=least, flush=flush)
+        parts.append(sets + np.array([i0, j0]))
+        if cut is None:
+            break  # the reference reached the end of input
+        i0, j0 = i0 + cut[0], j0 + cut[1]
+    parts = [p for p in parts if p.size]
+    return np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
+
+
+def _reference_stretch(
+    ref: ApproximateTime, a: IntArray, b: IntArray, *, least: int, flush: bool
+) -> tuple[IntArray, tuple[int, ...] | None]:
+    """Feed ``a`` and ``b`` to ``ref`` in stamp order until, after at least ``least``
+    messages, a new instance could take over (:meth:`ApproximateTime._cut`), or to the
+    end (then flushed if ``flush``). Returns the sets and the cut (None: the end)."""
+    stamps = np.concatenate([a, b])
+    order = np.argsort(stamps, kind="stable")  # ties: topic 0 first
+    out: list[tuple[int, ...]] = []
+    add = ref._add
+    fed = 0
+    block = max(least, 1024)
+    while fed < order.size:
+        chunk = order[fed : fed + block]
+        for k, s in zip(chunk.tolist(), stamps[chunk].tolist(), strict=True):
+            out.extend(add(int(k >= a.size), s))
+            fed += 1
+            if fed >= least and (cut := ref._cut()) is not None:
+                return _as_sets(out, 2), cut
+        block = 4096
+    if flush:
+        out.extend(ref.flush())
+    return _as_sets(out, 2), None
+
+
+def _as_sets(out: list[tuple[int, ...]], n: int) -> IntArray:
+    if not out:
+        return np.zeros((0, n), dtype=np.int64)
+    return np.array(out, dtype=np.int64).reshape(-1, n)
 
 
 def run_reference(ref: ApproximateTime, topics: Sequence[IntArray], *, flush: bool) -> IntArray:
@@ -550,216 +691,3 @@ def fast_path_applies(topics: Sequence[IntArray], lower: Sequence[int]) -> bool:
         b == 0 or s.size < 2 or int(np.diff(s).min()) >= b
         for s, b in zip(topics, lower, strict=True)
     )
-
-
-def _scaled_less(d1: IntArray, d2: IntArray, k: tuple[int, int]) -> BoolArray:
-    """Elementwise ``d1 * k < d2`` exactly, for int64 ``d1 >= 0`` (others: unspecified).
-
-    For ``d1 >= 0`` this equals ROS 2's ``trunc(d1 * k) < d2``, since ``d2`` is an integer.
-    Decided in float64 where the margin is safely larger than the rounding error,
-    otherwise with Python ints.
-    """
-    num, den = k
-    if den == 1 and num <= 2:
-        return d1 * num < d2  # exact: |d1| < 2**61
-    f1 = d1.astype(np.float64) * (num / den)
-    f2 = d2.astype(np.float64)
-    res = f1 < f2
-    # |error| <= ~2.3e-16 |d1 k| + 1.2e-16 |d2| (conversion and product): 1e-15 is safe.
-    unsure = np.flatnonzero(np.abs(f1 - f2) <= 1e-15 * (np.abs(f1) + np.abs(f2)))
-    for t in unsure.tolist():
-        res[t] = int(d1[t]) * num < int(d2[t]) * den
-    return res
-
-
-def _chain_breaks(
-    pick: IntArray,
-    other_size: int,
-    *,
-    pivot_ok: BoolArray,
-    within: BoolArray | None,
-    pending: int,
-) -> list[int]:
-    """Where runs of same-pivot sets end, for one topic as pivot.
-
-    A set with pivot message k and partner pick[k] is followed by the set (k + 1,
-    pick[k + 1]) iff the partner's next message ``p = pick[k] + 1`` exists, message k + 1
-    is again the pivot against it (``pivot_ok[k]``), ``pick[k + 1] >= p`` (no clipping),
-    the last partner message on the near side of k + 1 is within ``max_interval`` of it
-    (``within[k]``: deleting heads that are too far then stops at or before the pick, so
-    it changes nothing), and k + 1 is not waiting for more input.
-    Returns the sorted indices k where that fails (always including the last one).
-    """
-    n = pick.size
-    nxt = pick[:-1] + 1
-    cont = (nxt < other_size) & pivot_ok & (pick[1:] >= nxt) & (np.arange(1, n) < pending)
-    if within is not None:
-        cont &= within
-    breaks: list[int] = np.flatnonzero(~cont).tolist()
-    breaks.append(n - 1)
-    return breaks
-
-
-def _expand_runs(lo: list[int], hi: list[int]) -> IntArray:
-    """Concatenation of ``arange(lo[k], hi[k] + 1)`` over k, vectorised."""
-    if not lo:
-        return np.zeros(0, dtype=np.int64)
-    los = np.array(lo, dtype=np.int64)
-    lens = np.array(hi, dtype=np.int64) - los + 1
-    starts = np.cumsum(lens) - lens
-    out: IntArray = np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(los - starts, lens)
-    return out
-
-
-def _two_topics(
-    a: IntArray,
-    b: IntArray,
-    *,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: tuple[int, int],
-    flush: bool,
-) -> IntArray:
-    """ApproximateTime on two sorted topics with unbounded queues, in closed form.
-
-    With topics A (0) and B (1) and heads ``a_i``, ``b_j``, the policy (in stamp order,
-    bounds respected) reduces to this walk. If ``b_j >= a_i``, ``b_j`` is the pivot: the
-    candidate runs through the A messages up to the last one ``<= b_j`` (keeping the first
-    of equal stamps), and is replaced by the next A message ``a'`` iff
-    ``(a' - b_j) * k < b_j - a_cand``; the set is published and the walk resumes after
-    both messages. Symmetrically with A as pivot when ``a_i > b_j`` (B messages
-    ``< a_i``). When the deciding message does not exist (end of input), the set is
-    published iff the virtual search with the lower bound proves it optimal, or when
-    flushing. With a ``max_interval``, heads too far apart are deleted first.
-
-    What the walk needs per pivot is precomputed for every message with
-    ``searchsorted``, and so is where a run of consecutive sets with the same pivot topic
-    and no clipping ends (:func:`_chain_breaks`); the loop then does O(1) work per run,
-    which in real streams spans most of the input.
-    """
-    na, nb = a.size, b.size
-    empty = np.zeros((0, 2), dtype=np.int64)
-    if na == 0 or nb == 0:
-        return empty
-    num, den = k
-    # Pivot in B at j: A messages <= b_j, the last one m_b[j]. The A index of the set is
-    # max(i, pick_b[j]): the replacing message m_b[j] + 1 (always > i), or the first A
-    # message with the stamp of a[m_b[j]]. The decision is missing (end of input) from
-    # j = pending_b on, since m_b is non-decreasing.
-    m_b = np.searchsorted(a, b, side="right") - 1
-    mbc = np.maximum(m_b, 0)
-    rep_b = _scaled_less(a[np.minimum(m_b + 1, na - 1)] - b, b - a[mbc], k) & (m_b + 1 < na)
-    pick_b = np.where(rep_b, m_b + 1, np.searchsorted(a, a[mbc], side="left"))
-    pending_b = int(np.searchsorted(m_b, na - 1, side="left"))
-    # Pivot in A at i: B messages < a_i, the last one m_a[i].
-    m_a = np.searchsorted(b, a, side="left") - 1
-    mac = np.maximum(m_a, 0)
-    rep_a = _scaled_less(b[np.minimum(m_a + 1, nb - 1)] - a, a - b[mac], k) & (m_a + 1 < nb)
-    pick_a = np.where(rep_a, m_a + 1, np.searchsorted(b, b[mac], side="left"))
-    pending_a = int(np.searchsorted(m_a, nb - 1, side="left"))
-    if flush:
-        pending_a, pending_b = na, nb  # the deciding message is infinitely late: keep
-    # Runs: after (i, pick_a[i]) comes (i + 1, pick_a[i + 1]) unless i is in breaks_a.
-    within_a = within_b = None
-    if max_interval is not None:
-        within_a = a[1:] - b[mac[1:]] <= max_interval
-        within_b = b[1:] - a[mbc[1:]] <= max_interval
-    nxt_b = b[np.minimum(pick_a[:-1] + 1, nb - 1)]
-    breaks_a = _chain_breaks(pick_a, nb, pivot_ok=nxt_b < a[1:], within=within_a, pending=pending_a)
-    nxt_a = a[np.minimum(pick_b[:-1] + 1, na - 1)]
-    breaks_b = _chain_breaks(
-        pick_b, na, pivot_ok=b[1:] >= nxt_a, within=within_b, pending=pending_b
-    )
-
-    al: list[int] = a.tolist()
-    bl: list[int] = b.tolist()
-    pick_bl: list[int] = pick_b.tolist()
-    pick_al: list[int] = pick_a.tolist()
-    a_last, b_last = al[-1], bl[-1]
-    lower_a, lower_b = lower
-    bisect_left = bisect.bisect_left
-
-    def proved_b(bj: int) -> bool:
-        # End of input with pivot b_j: A is empty, the candidate ends at b_j and starts at
-        # the last A message; virtual next A message: max(a_last + bound, b_j).
-        va = max(a_last + lower_a, bj)
-        return (va - bj) * num // den >= bj - a_last
-
-    def proved_a(ai: int) -> bool:
-        vb = max(b_last + lower_b, ai)
-        return (vb - ai) * num // den >= ai - b_last
-
-    out_a: list[int] = []  # single sets
-    out_b: list[int] = []
-    run_a_lo: list[int] = []  # runs of sets (i, pick_a[i]) for i in [lo, hi]
-    run_a_hi: list[int] = []
-    run_b_lo: list[int] = []  # runs of sets (pick_b[j], j) for j in [lo, hi]
-    run_b_hi: list[int] = []
-    i = j = 0
-    while i < na and j < nb:
-        ai = al[i]
-        bj = bl[j]
-        if max_interval is not None and (bj - ai > max_interval or ai - bj > max_interval):
-            # No candidate yet: delete the earliest head while the two are too far apart.
-            while True:
-                if bj >= ai:
-                    if bj - ai > max_interval:
-                        i = bisect_left(al, bj - max_interval, i)
-                        if i == na:
-                            break
-                        ai = al[i]
-                        continue
-                elif ai - bj > max_interval:
-                    j = bisect_left(bl, ai - max_interval, j)
-                    if j == nb:
-                        break
-                    bj = bl[j]
-                    continue
-                break
-            if i == na or j == nb:
-                break
-        if bj >= ai:
-            if j >= pending_b and not proved_b(bj):
-                break
-            c = pick_bl[j]
-            if c >= i:
-                r = breaks_b[bisect_left(breaks_b, j)]
-                if r > j:
-                    run_b_lo.append(j)
-                    run_b_hi.append(r)
-                    i = pick_bl[r] + 1
-                    j = r + 1
-                    continue
-            else:
-                c = i
-            out_a.append(c)
-            out_b.append(j)
-            i = c + 1
-            j += 1
-        else:
-            if i >= pending_a and not proved_a(ai):
-                break
-            c = pick_al[i]
-            if c >= j:
-                r = breaks_a[bisect_left(breaks_a, i)]
-                if r > i:
-                    run_a_lo.append(i)
-                    run_a_hi.append(r)
-                    j = pick_al[r] + 1
-                    i = r + 1
-                    continue
-            else:
-                c = j
-            out_a.append(i)
-            out_b.append(c)
-            i += 1
-            j = c + 1
-    runs_a = _expand_runs(run_a_lo, run_a_hi)
-    runs_b = _expand_runs(run_b_lo, run_b_hi)
-    col_a = np.concatenate([np.array(out_a, dtype=np.int64), runs_a, pick_b[runs_b]])
-    col_b = np.concatenate([np.array(out_b, dtype=np.int64), pick_a[runs_a], runs_b])
-    if col_a.size == 0:
-        return empty
-    # Sets never share or cross messages, so ordering by topic 0 is publication order.
-    order = np.argsort(col_a, kind="stable")
-    return np.stack([col_a[order], col_b[order]], axis=1)
