@@ -314,6 +314,12 @@ def tracking_line(t: Mapping[str, Any]) -> str | None:
         text += f"; focal {focal:.1f} px ({how})"
     elif "focal_px" in t:  # NaN in the report, None once in JSON: the floor homography
         text += "; floor homography"
+    height = _float(t, "marker_height")
+    if t.get("height_estimated") is True and height is not None:
+        text += f"; marker height {height:.1f} (measured from its size)"
+    refined = t.get("refinement")
+    if isinstance(refined, Mapping) and refined.get("used") is True:
+        text += "; camera refined over anchors and robot"
     if t.get("naive_floor") is True:
         text += "; NAIVE floor homography"
     return text

@@ -95,6 +95,20 @@ _DEFAULT = TrackConfig()
     help="Map the robot through the FLOOR homography, ignoring the marker height (the "
     "published method; wrong by centimetres, for comparison only).",
 )
+@click.option(
+    "--estimate-height",
+    is_flag=True,
+    help="Measure the robot marker's height from its apparent size (a camera model is "
+    "fitted even for a marker on the floor) and map it through that plane instead of the "
+    "arena's [robot] height; the summary reports it either way.",
+)
+@click.option(
+    "--refine-camera",
+    is_flag=True,
+    help="Refine focal length, k1 and the camera pose jointly over the anchors and the "
+    "robot detections (known side and height) and use that camera: for an uncalibrated or "
+    "mis-calibrated camera. Without it the refinement runs as a check that warns.",
+)
 @manifest_option
 @session_options
 @output_option(

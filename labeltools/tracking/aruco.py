@@ -128,6 +128,11 @@ class ArucoDetector:
         self._detector: Any = cv2.aruco.ArucoDetector(
             cv2.aruco.getPredefinedDictionary(code), params
         )
+        self.other_ids: dict[int, int] = {}
+        """Full-frame searches in which each id not in ``ids`` was seen (and discarded)."""
+        self.undecoded = 0
+        """Square candidates that did not decode as a marker, over the full-frame searches."""
+        self.full_searches = 0
 
     def grey(self, image: UInt8Array) -> UInt8Array:
         """``image`` as a single-channel uint8 array (no copy if it already is)."""
@@ -159,7 +164,13 @@ class ArucoDetector:
         # OpenCV takes a strided 2-D view as it is; only colour crops are converted.
         grey = crop if crop.ndim == 2 else self.grey(np.ascontiguousarray(crop))
         grey = stretch_contrast(self._cv2, grey)
-        corners, ids, _ = self._detector.detectMarkers(grey)
+        corners, ids, rejected = self._detector.detectMarkers(grey)
+        if roi is None:
+            self.full_searches += 1
+            self.undecoded += len(rejected)
+            for i in set() if ids is None else {int(v) for v in np.asarray(ids).ravel()}:
+                if i not in self.ids:
+                    self.other_ids[i] = self.other_ids.get(i, 0) + 1
         if ids is None or len(ids) == 0:
             return []
         out: list[Detection] = []

@@ -39,16 +39,26 @@ class TrackConfig:
     [default: 600, or ``calib_frames`` when that is more]."""
     min_tilt_deg: float = 10.0
     """Below this camera tilt the focal length cannot be self-calibrated."""
-    anchor_outlier_px: float = 3.0
-    """An anchor reprojecting worse than this (and than the others) is left out."""
+    anchor_outlier_px: float | None = None
+    """An anchor reprojecting worse than this (and than the others) is left out [default:
+    tied to the measured corner noise, see :mod:`labeltools.tracking.selfcheck`]."""
     roi: bool = True
     """Search the robot near its predicted position first (much faster)."""
     roi_margin: float = 1.0
     """ROI half size beyond the marker, in marker sides."""
     naive_floor: bool = False
     """Map the robot through the floor homography (the published method; for comparison)."""
-    camera_motion_px: float = 3.0
-    """Warn when the anchors drift this far from where the fitted camera puts them."""
+    camera_motion_px: float | None = None
+    """An anchor found this far from where the fitted camera puts it has moved; when most
+    anchors have, the camera moved and is fitted again [default: tied to the measured
+    corner noise and the anchor's fit residual]."""
+    estimate_height: bool = False
+    """Measure the robot marker's height from its apparent size and map it through that
+    plane instead of the arena's ``[robot] height``."""
+    refine_camera: bool = False
+    """Refine focal length, radial distortion (k1) and camera pose jointly over the anchors
+    and the robot detections (known side and height), and use the refined camera. Without
+    it the refinement still runs, as a check that warns."""
     edge_refine: bool = True
     """Refine marker corners by fitting their sides (see :mod:`labeltools.tracking.aruco`)."""
     prefetch: int = 3
@@ -68,6 +78,10 @@ class TrackConfig:
             "calib_frames": self.calib_frames >= 1,
             "calib_max_frames": self.calib_limit >= self.calib_frames,
             "roi_margin": 0 <= self.roi_margin < math.inf,
+            "anchor_outlier_px": self.anchor_outlier_px is None
+            or 0 < self.anchor_outlier_px < math.inf,
+            "camera_motion_px": self.camera_motion_px is None
+            or 0 < self.camera_motion_px < math.inf,
             "prefetch": type(self.prefetch) is int and 0 <= self.prefetch <= _MAX_PREFETCH,
         }
         # Comparisons with NaN are false, so NaN fails every check above.
@@ -120,6 +134,23 @@ class TrackReport:
     arena: Mapping[str, Any] = field(default_factory=dict)
     """The arena the poses are in (:func:`~labeltools.tracking.poses.arena_json`): markers
     and extent, for plots."""
+    marker_height: float = math.nan
+    """Height of the plane the robot marker was mapped through (arena units)."""
+    marker_height_measured: float = math.nan
+    """The marker height its apparent size gives (NaN without a camera model)."""
+    marker_height_resolution: float = math.nan
+    """Smallest error of the declared height the apparent size resolves."""
+    height_estimated: bool = False
+    """Whether :attr:`marker_height` is the measured one (``estimate_height``)."""
+    corner_noise_px: float = math.nan
+    """Per-frame scatter of the anchor corners the thresholds are tied to."""
+    fit_warn_px: float = math.nan
+    """Anchor-fit RMS error beyond which the run warns (from :attr:`corner_noise_px`)."""
+    camera_moves: tuple[int, ...] = ()
+    """Frames from which the camera was fitted again, after it moved."""
+    refinement: Mapping[str, Any] = field(default_factory=dict)
+    """The joint refinement of the camera over anchors and robot detections (a check, or
+    used with ``refine_camera``)."""
 
     @property
     def tracked_fraction(self) -> float:
@@ -156,9 +187,40 @@ class TrackReport:
             + (f"; dropped {list(self.anchors_dropped)}" if self.anchors_dropped else "")
             + (f"; never seen {list(self.anchors_unseen)}" if self.anchors_unseen else "")
             + ".",
+            *self._checks(),
             f"Median robot-marker reprojection error {self.median_reproj_err_px:.2f} px; "
             f"{self.n_roi_hits} ROI hits, {self.n_full_searches} full-frame searches, "
             f"{fps:.0f} frames/s."
             + (" NAIVE floor homography (marker height ignored)." if self.naive_floor else ""),
         ]
         return "\n".join(lines)
+
+    def _checks(self) -> list[str]:
+        """Summary lines of the self-checks: noise, marker height, refinement, moves."""
+        out = []
+        if math.isfinite(self.corner_noise_px):
+            out.append(
+                f"Anchor corners scatter {self.corner_noise_px:.3f} px a frame; the anchor fit "
+                f"would warn beyond {self.fit_warn_px:.2f} px."
+            )
+        if math.isfinite(self.marker_height_measured):
+            used = (
+                "used (estimate_height=True)"
+                if self.height_estimated
+                else f"the arena says {self.marker_height:g}"
+            )
+            out.append(
+                f"Robot marker height from its apparent size: {self.marker_height_measured:.1f} "
+                f"{self.units} (resolves {self.marker_height_resolution:.1f}); {used}."
+            )
+        r = self.refinement
+        if r:
+            how = "used (refine_camera=True)" if r.get("used") else "a check, not used"
+            out.append(
+                f"Joint refinement over anchors and robot: focal {r['focal_px']:.1f} px, k1 "
+                f"{r['k1']:.3f}, moves the robot by {r['shift_median']:.3g} {self.units} "
+                f"(median); {how}."
+            )
+        if self.camera_moves:
+            out.append(f"Camera moved: fitted again from frame(s) {list(self.camera_moves)}.")
+        return out

@@ -348,15 +348,20 @@ def fit_camera_from_anchors(
     image_size: tuple[int, int],
     min_tilt_deg: float = 10.0,
     outlier_px: float = 3.0,
+    rest_px: float | None = None,
     source: str = "the video",
 ) -> CameraModel:
     """Fit the static camera to per-anchor (4, 2) pixel corners (e.g. medians over frames).
 
     Without ``camera`` the focal length is estimated first (:func:`estimate_focal`). When
     an anchor reprojects worse than ``outlier_px``, the fit is repeated without each anchor
-    in turn; if leaving one out makes the rest fit (within ``outlier_px / 2``) while it
-    stays off, it is dropped (a misplaced anchor must not bend the camera pose). This needs
-    at least 4 anchors: with 3, any of them could be the wrong one.
+    in turn; if leaving one out makes the rest fit (RMS within ``rest_px``, default
+    ``outlier_px / 2``) while it stays off (by ``outlier_px`` and ten times the rest's
+    RMS), it is dropped (a misplaced anchor must not bend the camera pose). A camera that
+    fits every anchor a little off (a wrong focal length, unmodelled distortion) fits
+    three anchors better than four, but not ten times better than the one left out: no
+    anchor is dropped then. This needs at least 4 anchors: with 3, any of them could be
+    the wrong one.
 
     Raises:
         TrackingError: fewer than 2 anchors, or the focal length cannot be estimated.
@@ -384,7 +389,7 @@ def fit_camera_from_anchors(
             rms = float(np.sqrt(np.mean(per_k**2)))
             if best is None or rms < best[0]:
                 best = (rms, k, m_k, per_k)
-        if best is None or best[0] > outlier_px / 2:
+        if best is None or best[0] > (outlier_px / 2 if rest_px is None else rest_px):
             break
         rms, k, m_k, per_k = best
         left_out = m_k.project(_anchor_corners(arena, ids[k]))
@@ -393,7 +398,7 @@ def fit_camera_from_anchors(
                 np.mean(np.sum((left_out - np.asarray(observed[ids[k]]).reshape(4, 2)) ** 2, 1))
             )
         )
-        if off <= outlier_px:
+        if off <= max(outlier_px, 10.0 * rms):
             break
         dropped.append(ids.pop(k))
         model, per = m_k, per_k
@@ -555,19 +560,23 @@ def fit_plane_map(
     naive_floor: bool = False,
     min_tilt_deg: float = 10.0,
     outlier_px: float = 3.0,
+    rest_px: float | None = None,
     source: str = "the video",
+    need_camera: bool = False,
 ) -> PlaneMap:
     """The map from pixels to the robot marker's plane, fitted to anchor corners (4, 2).
 
     Without ``camera``, a marker on the floor (or ``naive_floor``) is mapped by the floor
-    homography of the anchors; otherwise the camera is fitted
-    (:func:`fit_camera_from_anchors`) and the marker mapped through the plane z = height
-    (z = 0 with ``naive_floor``: the published method, for comparison).
+    homography of the anchors (unless ``need_camera``: the marker height is to be
+    measured); otherwise the camera is fitted (:func:`fit_camera_from_anchors`) and the
+    marker mapped through the plane z = height (z = 0 with ``naive_floor``: the published
+    method, for comparison).
 
     Raises:
         TrackingError: fewer than 2 anchors, degenerate corners, no focal length.
     """
-    if camera is None and (arena.robot.height == 0.0 or naive_floor):
+    floor_only = arena.robot.height == 0.0 and not need_camera
+    if camera is None and (floor_only or naive_floor):
         ids = _usable_ids(medians, arena, source)
         world = np.concatenate([_anchor_corners(arena, i)[:, :2] for i in ids])
         px = np.concatenate([medians[i] for i in ids])
@@ -590,6 +599,7 @@ def fit_plane_map(
         image_size=image_size,
         min_tilt_deg=min_tilt_deg,
         outlier_px=outlier_px,
+        rest_px=rest_px,
         source=source,
     )
     used = tuple(sorted(model.anchor_err_px))

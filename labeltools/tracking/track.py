@@ -6,14 +6,15 @@
 1. **Camera fit.** For the first ``calib_frames`` frames (longer while an anchor has
    been seen too rarely) every frame is searched in full; anchor corners are collected
    and the per-corner medians give one time-averaged observation per anchor. The static
-   camera's pose is fitted to them once (solvePnP + LM refinement; the focal length is
-   self-calibrated first when there is no camera file) and kept for the whole video.
+   camera's pose is fitted to them (solvePnP + LM refinement; the focal length is
+   self-calibrated first when there is no camera file) and kept until the camera moves.
    Only small per-frame detection records are buffered meanwhile, never frames.
 2. **Tracking.** The robot marker is searched in a region of interest around its
    predicted position, falling back to the full frame when it is not found there; the
    anchors are re-detected in small ROIs around their known image positions (for
-   ``n_anchors`` and to notice a camera that moved). An occluded anchor costs nothing:
-   the camera pose is already known.
+   ``n_anchors``, and checked one by one, :class:`~labeltools.tracking.selfcheck.
+   MotionMonitor`: when most of them moved, so did the camera, and step 1 starts again
+   from that frame). An occluded anchor costs nothing: the camera pose is already known.
 3. **Poses.** The robot corners are mapped through the homography of the marker's own
    plane z = height (:meth:`~labeltools.tracking.homography.CameraModel.image_to_plane`);
    position is the centre of the mapped corners (plus the arena's offset), yaw the
@@ -25,12 +26,17 @@
 
 Steps 1 and 2 are the :class:`_Tracker`, one :meth:`~_Tracker.step` per frame; steps 3
 and 4 are functions of the arrays it recorded.
+Before step 3 the run checks itself (:mod:`labeltools.tracking.selfcheck`): the marker
+height its apparent size gives, and a joint refinement of the camera over anchors and
+robot (:mod:`labeltools.tracking.refine`); ``estimate_height`` and ``refine_camera`` use
+them.
 """
 
 from __future__ import annotations
 
 import array
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Generator, Mapping
@@ -56,6 +62,14 @@ from labeltools.tracking.frames import iter_frames, read_times_csv
 from labeltools.tracking.homography import PlaneMap, fit_plane_map
 from labeltools.tracking.kernels import fill_gaps, gate_motion, marker_pose
 from labeltools.tracking.poses import arena_json
+from labeltools.tracking.segments import choose_cameras, in_segment, plane_height
+from labeltools.tracking.selfcheck import (
+    FitNoise,
+    MotionMonitor,
+    SelfCheck,
+    measure_noise,
+    robot_not_found,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -119,12 +133,6 @@ class _Anchors:
                     break
         return here
 
-    def drift(self, here: Mapping[int, Detection]) -> list[float]:
-        """Distances (px) of the anchors ``here`` from where they are expected."""
-        return [
-            float(np.hypot(*(d.centre - self.px[aid]))) for aid, d in here.items() if aid in self.px
-        ]
-
 
 class _Robot:
     """The robot marker's last detection and its image velocity (px a frame), for the ROI."""
@@ -179,13 +187,19 @@ class _Calibration:
         return self.n % self.stride == 0
 
     def ready(self) -> bool:
-        """Enough frames, and every anchor seen often enough (or two, at the longest)."""
-        seen = [len(v) for v in self.corners.values()]
-        return self.n >= self.cfg.calib_frames and (
-            min(seen) >= self.min_obs
-            or (
-                self.n >= self.cfg.calib_limit
-                and sum(1 for s in seen if s >= min(self.min_obs, 3)) >= 2
+        """Enough frames, and every anchor in view seen often enough (or two, at the
+        longest). An anchor not seen at all in ``calib_frames`` frames is out of view (or
+        not there): it is not waited for."""
+        seen = [len(v) for v in self.corners.values() if v]
+        return (
+            self.n >= self.cfg.calib_frames
+            and bool(seen)
+            and (
+                min(seen) >= self.min_obs
+                or (
+                    self.n >= self.cfg.calib_limit
+                    and sum(1 for s in seen if s >= min(self.min_obs, 3)) >= 2
+                )
             )
         )
 
@@ -194,29 +208,6 @@ class _Calibration:
 
     def unseen(self) -> tuple[int, ...]:
         return tuple(sorted(i for i, v in self.corners.items() if not v))
-
-
-@dataclass
-class _Drift:
-    """How often the anchors were found away from where the fitted camera puts them."""
-
-    checked: int = 0
-    moved: int = 0
-
-    def add(self, distances: list[float], limit_px: float) -> None:
-        if distances:
-            self.checked += 1
-            if float(np.median(distances)) > limit_px:
-                self.moved += 1
-
-    def warning(self, limit_px: float) -> str | None:
-        if not (self.checked and self.moved > 0.05 * self.checked):
-            return None
-        return (
-            f"the anchors moved more than {limit_px:g} px from the fitted camera's "
-            f"view in {self.moved} of {self.checked} frames: the camera (or an anchor) "
-            "moved during the recording; poses after the move are wrong"
-        )
 
 
 def _anchor_checker(arena: ArenaSpec, geom: PlaneMap) -> ArucoDetector:
@@ -260,8 +251,20 @@ class _Tracker:
         self.calib = _Calibration(self.anchor_ids, cfg)
         self.anchors = _Anchors()
         self.robot = _Robot()
-        self.drift = _Drift()
         self.geom: PlaneMap | None = None
+        self.segments: list[tuple[int, PlaneMap | None]] = [(0, None)]
+        """(first frame, camera fit) from the start and after every camera move; None
+        where fitting the camera again failed."""
+        self.monitor: MotionMonitor | None = None
+        self.noise: FitNoise | None = None
+        """The corner noise of the first camera fit."""
+        self.anchor_moves: dict[int, tuple[int, float]] = {}
+        self.calib_frames = 0
+        self.medians: dict[int, dict[int, FloatArray]] = {}
+        """The anchor corners each segment's camera was fitted to, by its first frame."""
+        self.unseen: tuple[int, ...] = ()
+        """Anchors never seen while fitting the camera the first time."""
+        self.refit_errors: list[str] = []
         self.checker: ArucoDetector | None = None
         self.image_size: tuple[int, int] | None = None
         self.n_roi = 0
@@ -290,8 +293,10 @@ class _Tracker:
             self.since_full += 1
         if self.geom is None:
             self._calibrate(here)
-        else:
-            self.drift.add(self.anchors.drift(here), self.cfg.camera_motion_px)
+        elif self.monitor is not None:
+            moved = self.monitor.add(i, {aid: d.centre for aid, d in here.items()})
+            if moved is not None:
+                self._camera_moved(moved)
         self.buf.n_anchors.append(len(here))
         self.buf.corners.extend(_NO_CORNERS if found is None else found.corners.ravel().tolist())
         self.robot.update(found, i)
@@ -343,8 +348,48 @@ class _Tracker:
             self.anchors.seen(aid, d)
         cal.n += 1
         if cal.ready():
-            self.geom = self.fit()
+            self._fit_segment()
+
+    def _camera_moved(self, frame: int) -> None:
+        """The camera moved at ``frame``: collect the anchors again and fit it again."""
+        assert self.monitor is not None
+        own = self.monitor.moved_anchors().items()
+        self.anchor_moves.update({a: v for a, v in own if v[0] < frame})
+        self.segments.append((frame, None))
+        self.geom = self.checker = self.monitor = None
+        self.calib = _Calibration(self.anchor_ids, self.cfg)
+
+    def _fit_segment(self) -> None:
+        """Fit the camera of the current segment; a failed re-fit leaves it None."""
+        start, _ = self.segments[-1]
+        try:
+            g = self.fit()
+        except TrackingError as e:
+            if len(self.segments) == 1:
+                raise
+            self.refit_errors.append(f"frame {start}: {e}")
+            # Keep counting anchors with the old fit, but map no pose through it.
+            self.geom = next(g for _, g in reversed(self.segments) if g is not None)
             self.checker = _anchor_checker(self.arena, self.geom)
+            return
+        if len(self.segments) == 1:
+            self.unseen = self.calib.unseen()
+            self.calib_frames = self.calib.n
+        self.segments[-1] = (start, g)
+        self.medians[start] = self.calib.medians()
+        self.geom = g
+        self.checker = _anchor_checker(self.arena, g)
+        errs = g.camera.anchor_err_px if g.camera is not None else {}
+        noise = self.noise
+        assert noise is not None
+        fixed = self.cfg.camera_motion_px
+        self.monitor = MotionMonitor(
+            expected={i: p.mean(axis=0) for i, p in g.anchor_img.items()},
+            limit_px={
+                i: fixed if fixed is not None else noise.drift_px(errs.get(i, g.reproj_err_px))
+                for i in g.anchor_img
+            },
+        )
 
     def fit(self) -> PlaneMap:
         """Fit the camera to the anchor corners collected so far."""
@@ -369,26 +414,35 @@ class _Tracker:
                 f"{self.source} is {size[0]}x{size[1]}; use the calibration of this "
                 "camera mode (or scale camera_matrix)"
             )
+        noise = measure_noise(self.calib.corners)
+        if self.noise is None:
+            self.noise = noise
+        cfg = self.cfg
         g = fit_plane_map(
             medians,
             arena,
             camera=cam,
             image_size=size,
-            naive_floor=self.cfg.naive_floor,
-            min_tilt_deg=self.cfg.min_tilt_deg,
-            outlier_px=self.cfg.anchor_outlier_px,
+            naive_floor=cfg.naive_floor,
+            min_tilt_deg=cfg.min_tilt_deg,
+            outlier_px=cfg.anchor_outlier_px or noise.outlier_px,
+            rest_px=None if cfg.anchor_outlier_px else noise.rest_px,
             source=self.source,
+            need_camera=cfg.estimate_height or cfg.refine_camera,
         )
         self.anchors.expect(g)
         return g
 
-    def finish(self) -> PlaneMap:
-        """The fitted camera once every frame was seen (fitted now if it was not yet)."""
+    def finish(self) -> list[tuple[int, PlaneMap | None]]:
+        """The camera fits once every frame was seen (the last fitted now if it was not
+        yet): (first frame, fit) per segment between camera moves."""
         if self.geom is None:
             if not self.buf.ts:
                 raise InputError(f"{self.source} has no frames")
-            self.geom = self.fit()
-        return self.geom
+            self._fit_segment()
+        if self.monitor is not None:
+            self.anchor_moves.update(self.monitor.moved_anchors())
+        return self.segments
 
 
 def _track_frames(
@@ -479,51 +533,6 @@ def _gate(
     return keep, rejected
 
 
-def _pose_warnings(
-    tracker: _Tracker, m: _Measured, keep: BoolArray, rejected: Mapping[str, int]
-) -> list[str]:
-    """What the user should check about the arena and camera files.
-
-    Raises:
-        TrackingError: every detection of the robot marker was rejected.
-    """
-    arena, cfg, geom = tracker.arena, tracker.cfg, tracker.geom
-    assert geom is not None
-    robot = arena.robot
-    warnings = []
-    if not keep.any():
-        raise TrackingError(
-            f"every detection of the robot marker in {tracker.source} was rejected "
-            f"({rejected}); check [robot] size and height in the arena file, or relax "
-            f"max_speed_m_s={cfg.max_speed_m_s:g} or max_yaw_rate_deg_s="
-            f"{cfg.max_yaw_rate_deg_s:g}"
-        )
-    ratio = float(np.median(m.size_ratio[keep]))
-    if abs(ratio - 1.0) > 0.05 and not cfg.naive_floor:
-        warnings.append(
-            f"the robot marker measures {ratio * robot.size:.1f} {arena.units} across "
-            f"but the arena says {robot.size:g}; check [robot] size and height"
-        )
-    unseen = tracker.calib.unseen()
-    if unseen:
-        warnings.append(
-            f"anchor(s) {list(unseen)} never seen while fitting the camera; check their ids"
-        )
-    if geom.reproj_err_px > cfg.anchor_outlier_px:
-        warnings.append(
-            f"the anchors fit the camera poorly (RMS reprojection error "
-            f"{geom.reproj_err_px:.1f} px): check the anchor positions and sizes in "
-            f"{arena.source or 'the arena file'}"
-            + (" and the camera file" if tracker.camera is not None else "")
-        )
-    if geom.dropped_anchors:
-        warnings.append(
-            f"anchor(s) {list(geom.dropped_anchors)} left out of the camera fit: their "
-            "corners do not fit the others; check their positions in the arena file"
-        )
-    return warnings
-
-
 def _load_inputs(
     arena: ArenaSpec | PathLike, camera: CameraSpec | PathLike | None
 ) -> tuple[ArenaSpec, CameraSpec | None]:
@@ -580,11 +589,11 @@ def track_video(
         video, times=times, times_source=times_source, prefetch=cfg.prefetch, grey=True
     )
     _track_frames(tracker, stream, progress)
-    geom = tracker.finish()
+    segments = tracker.finish()
     size = tracker.image_size
-    assert size is not None  # set by the first frame
-    moved = tracker.drift.warning(cfg.camera_motion_px)
-    warnings = [moved] if moved else []
+    assert size is not None and tracker.noise is not None  # set by the first frame / fit
+    geom = segments[0][1]
+    assert geom is not None  # a failed first fit raised
 
     buf = tracker.buf
     n = len(buf.ts)
@@ -592,20 +601,38 @@ def track_video(
     corners = np.frombuffer(buf.corners, dtype=np.float64).reshape(n, 4, 2).copy()
     have = cast(BoolArray, np.isfinite(corners).all(axis=(1, 2)))
     if not have.any():
-        raise TrackingError(
-            f"the robot marker (id {arena_s.robot.id}, {arena_s.dictionary}) was not detected "
-            f"in any of the {n} frames of {src}; check [robot] id in "
-            f"{arena_s.source or 'the arena file'} and that the marker is in view"
-        )
-    m = _measure(corners, have, geom, arena_s.robot)
-    keep, rejected = _gate(ts, m, have, cfg, arena_s.units)
+        raise TrackingError(robot_not_found(arena_s, n, src, tracker.detector))
+    segments, height, refined = choose_cameras(
+        corners, have, segments, arena_s, tracker.medians, tracker.noise, cfg
+    )
+    geom = segments[0][1]
+    assert geom is not None
+    m, mapped = _measure_segments(corners, have, segments, arena_s.robot)
+    keep, rejected = _gate(ts, m, mapped, cfg, arena_s.units)
+    if (have & ~mapped).any():
+        rejected["camera"] = int((have & ~mapped).sum())
     xf, yf, yawf, filled = fill_gaps(
         ts, m.x, m.y, m.yaw, keep, max_gap_ns=round(cfg.max_gap_ms * 1e6)
     )
     status = np.where(keep, "tracked", np.where(filled, "interpolated", "lost"))
     m.reproj[~keep] = np.nan
     m.mpx[~keep] = np.nan
-    warnings += _pose_warnings(tracker, m, keep, rejected)
+    checked = SelfCheck(
+        arena=arena_s,
+        camera_file=camera_s is not None,
+        cfg=cfg,
+        source=src,
+        geom=geom,
+        noise=tracker.noise,
+        height=height,
+        unseen=tracker.unseen,
+        image_size=size,
+        moves=[(s, g is not None) for s, g in segments[1:]],
+        refit_errors=tuple(tracker.refit_errors),
+        anchor_moves=tracker.anchor_moves,
+        refinement=refined.get(0),
+    )
+    warnings = checked.warnings(m.size_ratio[keep], rejected)
     df = _poses_table(ts, xf, yf, yawf, status, m, buf, arena_s)
     report = TrackReport(
         source=src,
@@ -623,8 +650,8 @@ def track_video(
         median_reproj_err_px=float(np.nanmedian(m.reproj)),
         anchors_used=geom.anchors_used,
         anchors_dropped=geom.dropped_anchors,
-        anchors_unseen=tracker.calib.unseen(),
-        calib_frames=tracker.calib.n,
+        anchors_unseen=tracker.unseen,
+        calib_frames=tracker.calib_frames,
         n_roi_hits=tracker.n_roi,
         n_full_searches=tracker.n_full,
         naive_floor=cfg.naive_floor,
@@ -632,8 +659,43 @@ def track_video(
         warnings=tuple(warnings),
         camera=geom.describe(size),
         arena=df.attrs["arena"],
+        marker_height=plane_height(segments),
+        marker_height_measured=math.nan if height is None else height.height,
+        marker_height_resolution=math.nan if height is None else height.resolution,
+        height_estimated=cfg.estimate_height and height is not None,
+        corner_noise_px=tracker.noise.frame_px,
+        fit_warn_px=tracker.noise.warn_px,
+        camera_moves=tuple(s for s, _ in segments[1:]),
+        refinement={}
+        if 0 not in refined
+        else {
+            **refined[0].to_json(),
+            "used": cfg.refine_camera and geom.camera is refined[0].camera,
+        },
     )
     return df, report
+
+
+def _measure_segments(
+    corners: FloatArray,
+    have: BoolArray,
+    segments: list[tuple[int, PlaneMap | None]],
+    robot: RobotSpec,
+) -> tuple[_Measured, BoolArray]:
+    """:func:`_measure` with each segment's camera; also which frames were mapped (a
+    segment whose camera could not be fitted again maps none)."""
+    n = len(corners)
+    out = _Measured(*(np.full(n, np.nan) for _ in range(6)))
+    mapped = np.zeros(n, dtype=bool)
+    for k, (_, g) in enumerate(segments):
+        sel = have & in_segment(n, segments, k)
+        if g is None or not sel.any():
+            continue
+        m = _measure(corners, sel, g, robot)
+        for f in dataclasses.fields(_Measured):
+            getattr(out, f.name)[sel] = getattr(m, f.name)[sel]
+        mapped |= sel
+    return out, mapped
 
 
 def _poses_table(
