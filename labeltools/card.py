@@ -205,7 +205,7 @@ def fingerprint(path: PathLike, *, full_limit: int = 256 << 20) -> str:
         return "listing-sha256:" + h.hexdigest()
     size = p.stat().st_size
     h = hashlib.sha256()
-    chunk = 16 << 20
+    chunk = _PARTIAL_CHUNK
     with p.open("rb", buffering=0) as fh:
         if size <= max(full_limit, 2 * chunk):
             _hash_blocks(fh, h, None)
@@ -214,6 +214,27 @@ def fingerprint(path: PathLike, *, full_limit: int = 256 << 20) -> str:
         _hash_blocks(fh, h, chunk)
         fh.seek(size - chunk)
         _hash_blocks(fh, h, chunk)
+    return "partial-sha256:" + h.hexdigest()
+
+
+_PARTIAL_CHUNK = 16 << 20
+"""Bytes hashed from each end of a file over the full-hash limit."""
+
+
+def fingerprint_bytes(data: memoryview, *, full_limit: int = 256 << 20) -> str:
+    """:func:`fingerprint` of a file whose whole content is ``data`` (e.g. a memory map of it).
+
+    The same string as ``fingerprint(path)`` gives for that file. Hashing a large buffer
+    releases the GIL, so it can run in a thread beside other work.
+    """
+    size = len(data)
+    h = hashlib.sha256()
+    if size <= max(full_limit, 2 * _PARTIAL_CHUNK):
+        h.update(data)
+        return "sha256:" + h.hexdigest()
+    h.update(str(size).encode())
+    h.update(data[:_PARTIAL_CHUNK])
+    h.update(data[size - _PARTIAL_CHUNK :])
     return "partial-sha256:" + h.hexdigest()
 
 

@@ -45,7 +45,9 @@ from labeltools.frames_arrow import (
     Background,
     card_counts,
     check_image_paths,
+    derived_table,
     is_inside,
+    read_hashed,
 )
 from labeltools.image_roots import ImageRoots, derived_card, image_inputs
 from labeltools.image_roots import link_images as _link_images
@@ -330,8 +332,9 @@ def _open_dataset(
 ) -> DatasetSource:
     """:func:`read_dataset` with the frames kept as the validated Arrow table.
 
-    ``with_fingerprint``: also :func:`fingerprint` the dataset, in a thread while the
-    table is read and checked (hashing releases the GIL), for the step's provenance.
+    ``with_fingerprint``: also :func:`fingerprint` the dataset, in a thread (hashing
+    releases the GIL), for the step's provenance; a single frames.parquet is hashed from
+    the memory map it was read from (:func:`labeltools.frames_arrow.read_hashed`).
     """
     root = Path(path)
     if not root.exists():
@@ -350,12 +353,15 @@ def _open_dataset(
         raise InputError(f"{root} is not a labeltools dataset: {CARD_NAME} is missing")
     from labeltools.parts import read_layout
 
-    fp = Background(fingerprint, root.resolve()) if with_fingerprint else None
+    fp = None
     table = read_layout(root, card_path)  # None: the single-file layout
-    if table is None:
-        table = _read_arrow(frames_path, kind="frames")
-    else:
+    if table is not None:
         frames_path = root / PARTS_DIR
+        fp = Background(fingerprint, root.resolve()) if with_fingerprint else None
+    elif with_fingerprint:
+        table, fp = read_hashed(frames_path)
+    else:
+        table = _read_arrow(frames_path, kind="frames")
     card = read_card(card_path)
     given = {k: os.fspath(v) for k, v in (image_roots or {}).items()}
     check_image_paths(table, frames_path, roots=[*card.image_roots, *given])
@@ -679,6 +685,22 @@ class DatasetSource:
             t = t.select([c for c in t.column_names if c in want])
         return _to_pandas(t)
 
+    def kernel_frames(self, columns: Sequence[str]) -> pd.DataFrame:
+        """:meth:`frames` of ``columns`` for a step's kernel, except that a numeric column
+        without nulls is a plain NumPy column sharing the table's memory (the kernels read
+        an ``Int64`` or ``int64`` column alike) instead of a converted copy."""
+        import pandas as pd
+
+        t = self.table.select([c for c in self.table.column_names if c in set(columns)])
+        plain = {}
+        for name, col in zip(t.column_names, t.columns, strict=True):
+            numeric = pa.types.is_floating(col.type) or pa.types.is_integer(col.type)
+            if numeric and col.num_chunks == 1 and col.null_count == 0:
+                plain[name] = col.chunk(0).to_numpy()
+        rest = _to_pandas(t.select([c for c in t.column_names if c not in plain]))
+        cols = {c: plain[c] if c in plain else rest[c] for c in t.column_names}
+        return pd.DataFrame(cols, copy=False)
+
 
 def source_inputs(src: Dataset | DatasetSource) -> dict[str, str]:
     """A derived step's provenance inputs: the fingerprint of the dataset it reads (none
@@ -706,55 +728,6 @@ def deriving_source(
         yield _open_dataset(dataset, with_fingerprint=True, image_roots=image_roots)
 
 
-def _derived_table(
-    table: pa.Table, keep: npt.NDArray[np.bool_], replace: Mapping[str, pa.Array]
-) -> pa.Table:
-    """Rows ``keep`` of a validated frames table, with the ``replace`` columns set.
-
-    Equal, column by column and chunk by chunk, to what the pandas path gives
-    (``_to_pandas``, row mask, column assignment, ``validate``), so frames.parquet keeps
-    its bytes: one chunk per column, dictionaries unified, NaN (not null) in float columns
-    (pandas holds a missing float as NaN). Extra columns take the pandas path itself,
-    since their types may change in it.
-    """
-    from labeltools.schema import FRAMES, _to_table
-
-    keep = np.asarray(keep, dtype=bool)
-    mask = None if keep.all() else pa.array(keep)
-    names = table.column_names
-    extras = [n for n in names if FRAMES.get(n) is None and n not in replace]
-    pd_extras = None
-    if extras:
-        df = _to_pandas(table.select(extras))
-        pd_extras = _to_table(df[np.asarray(keep, dtype=bool)].reset_index(drop=True))
-    arrays: list[pa.ChunkedArray] = []
-    for name in names:
-        if name in replace:
-            arrays.append(pa.chunked_array([replace[name]]))
-            continue
-        if name in extras:
-            assert pd_extras is not None
-            arrays.append(pd_extras.column(name))
-            continue
-        # One column at a time, so at most one column is copied twice at once.
-        col = table.column(name)
-        if pa.types.is_dictionary(col.type):
-            col = pa.table({name: col}).unify_dictionaries().column(0)
-        if mask is not None:
-            col = col.filter(mask)
-        if pa.types.is_floating(col.type) and col.null_count:
-            col = pc.fill_null(col, float("nan"))
-        arr = col.combine_chunks() if col.num_chunks else pa.array([], type=col.type)
-        if pa.types.is_dictionary(arr.type) and len(arr.dictionary) == 0:
-            arr = pa.nulls(len(arr), arr.type)  # pandas: an empty categorical
-        arrays.append(pa.chunked_array([arr], type=arr.type))
-    for name, arr in replace.items():  # a column the table lacks goes last, as in pandas
-        if name not in names:
-            arrays.append(pa.chunked_array([arr]))
-            names = [*names, name]
-    return pa.Table.from_arrays(arrays, names=names)
-
-
 def write_derived_table(
     src: DatasetSource,
     keep: npt.NDArray[np.bool_],
@@ -771,7 +744,7 @@ def write_derived_table(
     same rows as a DataFrame.
     """
     out = Path(path)
-    table = _derived_table(src.table, keep, replace or {})
+    table = derived_table(src.table, keep, replace or {})
     paths = table.column("image_path")
     card, link_from = derived_card(
         src.card.with_step(step), src.image_roots(), paths, out, materialize=materialize

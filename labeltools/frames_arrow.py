@@ -1,16 +1,17 @@
 """Checks and summaries of a frames table in its Arrow form, for reading and writing
 datasets without a pandas round trip: image paths that stay inside the dataset, the card's
-counts, and the fingerprint computed beside a read.
+counts, the rows a step keeps, and a read that fingerprints the bytes it read.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
@@ -22,7 +23,9 @@ __all__ = [
     "bytes_hold",
     "card_counts",
     "check_image_paths",
+    "derived_table",
     "is_inside",
+    "read_hashed",
 ]
 
 
@@ -61,6 +64,30 @@ class Background:
         if self._err:
             raise self._err[0]
         return self._out[0]
+
+
+def read_hashed(path: Path) -> tuple[pa.Table, Background]:
+    """The validated frames table of the Parquet file ``path`` and its fingerprint.
+
+    Both come from one memory map of the file, so the fingerprint is of the very bytes
+    the table was read from (a file replaced meanwhile changes neither), and the file is
+    read from disk once. The hash starts once the table is read and checked, in a thread
+    (hashing releases the GIL): it runs beside the step's single-threaded kernel instead
+    of competing with the threaded Parquet read; an unreadable table starts none.
+    """
+    from labeltools.card import fingerprint_bytes
+    from labeltools.errors import InputError
+    from labeltools.tables import _read_arrow
+
+    try:
+        mapped = pa.memory_map(str(path))
+        data = mapped.read_buffer()
+    except (OSError, pa.ArrowInvalid) as exc:
+        if not path.exists():
+            raise InputError(f"{path} does not exist") from exc
+        raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
+    table = _read_arrow(path, kind="frames", data=data)
+    return table, Background(fingerprint_bytes, memoryview(data))
 
 
 def check_image_paths(
@@ -135,15 +162,72 @@ def card_counts(table: pa.Table) -> dict[str, Any]:
         col = table.column(name)
         if col.null_count == len(col):
             continue
-        col = pc.drop_null(col)
-        if pa.types.is_dictionary(col.type):
-            col = col.cast(col.type.value_type)
-        vc = pc.value_counts(col)
-        per = {
-            str(v): int(n)
-            for v, n in zip(
-                vc.field("values").to_pylist(), vc.field("counts").to_pylist(), strict=True
-            )
-        }
+        # A dictionary column is counted by its codes (no string per row); equal values
+        # under several codes (chunks with their own dictionaries) are summed.
+        vc = pc.value_counts(pc.drop_null(col))
+        per: dict[str, int] = {}
+        values, numbers = vc.field("values").to_pylist(), vc.field("counts").to_pylist()
+        for v, n in zip(values, numbers, strict=True):
+            per[str(v)] = per.get(str(v), 0) + int(n)
         counts[f"per_{name}"] = {k: per[k] for k in sorted(per)}
     return counts
+
+
+def derived_table(
+    table: pa.Table, keep: npt.NDArray[np.bool_], replace: Mapping[str, pa.Array]
+) -> pa.Table:
+    """Rows ``keep`` of a validated frames table, with the ``replace`` columns set.
+
+    Equal, column by column and chunk by chunk, to what the pandas path gives
+    (``_to_pandas``, row mask, column assignment, ``validate``), so frames.parquet keeps
+    its bytes: one chunk per column, dictionaries unified, NaN (not null) in float columns
+    (pandas holds a missing float as NaN). Extra columns take the pandas path itself,
+    since their types may change in it.
+    """
+    from labeltools.schema import FRAMES, _to_table
+    from labeltools.tables import _to_pandas
+
+    keep = np.asarray(keep, dtype=bool)
+    mask = None if keep.all() else pa.array(keep)
+    n_out = int(keep.sum())
+    names = table.column_names
+    extras = [n for n in names if FRAMES.get(n) is None and n not in replace]
+    pd_extras = None
+    if extras:
+        df = _to_pandas(table.select(extras))
+        pd_extras = _to_table(df[np.asarray(keep, dtype=bool)].reset_index(drop=True))
+    arrays: list[pa.ChunkedArray] = []
+    for name in names:
+        if name in replace:
+            arrays.append(pa.chunked_array([replace[name]]))
+            continue
+        if name in extras:
+            assert pd_extras is not None
+            arrays.append(pd_extras.column(name))
+            continue
+        # One column at a time, so at most one column is copied twice at once.
+        col = table.column(name)
+        if col.null_count == len(col) and not pa.types.is_dictionary(col.type):
+            # An unused optional column: nothing to filter (NaN in a float column).
+            nan = pa.types.is_floating(col.type)
+            arr = pa.array(np.full(n_out, np.nan), col.type) if nan else pa.nulls(n_out, col.type)
+            arrays.append(pa.chunked_array([arr], type=arr.type))
+            continue
+        if pa.types.is_dictionary(col.type):
+            col = pa.table({name: col}).unify_dictionaries().column(0)
+        if mask is not None:
+            col = col.filter(mask)
+        if pa.types.is_floating(col.type) and col.null_count:
+            col = pc.fill_null(col, float("nan"))
+        if col.num_chunks == 1:
+            arr = col.chunk(0)  # already one chunk: no copy
+        else:
+            arr = col.combine_chunks() if col.num_chunks else pa.array([], type=col.type)
+        if pa.types.is_dictionary(arr.type) and len(arr.dictionary) == 0:
+            arr = pa.nulls(len(arr), arr.type)  # pandas: an empty categorical
+        arrays.append(pa.chunked_array([arr], type=arr.type))
+    for name, arr in replace.items():  # a column the table lacks goes last, as in pandas
+        if name not in names:
+            arrays.append(pa.chunked_array([arr]))
+            names = [*names, name]
+    return pa.Table.from_arrays(arrays, names=names)

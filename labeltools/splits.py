@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 import numpy as np
 import numpy.typing as npt
 
+from labeltools._codes import ObjArray, dictionary_strings, str_codes, used_codes
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, nearest_in_sequence, pose_arrays
@@ -73,7 +74,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 SplitBy: TypeAlias = Literal["random", "sequence", "block"]
-ObjArray: TypeAlias = npt.NDArray[np.object_]
 
 #: Order of the parts along the hash line.
 SPLIT_ORDER: tuple[str, str, str] = ("test", "val", "train")
@@ -92,6 +92,7 @@ _NS = 1_000_000_000
 #: Longest block or gap accepted (about 31 years): beyond it int64 nanoseconds overflow.
 MAX_SECONDS = 1e9
 _BY_BLOCK = "by='block'"
+_POSE = ("x", "y", "yaw")
 
 
 def stable_hash(keys: Sequence[str], seed: int) -> npt.NDArray[np.uint64]:
@@ -303,9 +304,8 @@ def _strata(frames: pd.DataFrame, stratify: str | None) -> tuple[IntArray, list[
             f"cannot stratify by {stratify!r}: the column is empty (all null); "
             "fill it first (e.g. import with rooms, or split-rooms) or split without stratifying"
         )
-    values = col.astype(object).where(col.notna(), "<null>").astype(str).to_numpy()
-    names, codes = np.unique(values, return_inverse=True)
-    return codes.astype(np.int64).reshape(-1), [str(v) for v in names]
+    codes, names = str_codes(col, null="<null>")
+    return codes, [str(v) for v in names]
 
 
 def _groups(
@@ -315,26 +315,26 @@ def _groups(
     by: SplitBy,
     block_s: float,
     stratify: str | None,
+    seq_all: tuple[IntArray, ObjArray],
 ) -> _Groups:
-    import pandas as pd
-
+    """``seq_all``: :func:`str_codes` of the sequence column."""
     scode_all, strata = _strata(frames, stratify)
     scode = scode_all[rows]
-    seq_all = frames["sequence"].astype(str).to_numpy()
     if by == "random":
         ids = frames["frame_id"].astype(str).to_numpy()[rows]
         gid = np.arange(len(rows), dtype=np.int64)
         first = gid
         base_keys = [str(k) for k in ids]
     else:
-        seq_codes, seq_names = pd.factorize(seq_all[rows], sort=True)
-        parts = [scode, seq_codes.astype(np.int64)]
+        seq_codes, seq_names = used_codes(seq_all[0][rows], seq_all[1])
+        parts = [scode, seq_codes]
         if by == "block":
             t = _timestamps(frames, rows, _BY_BLOCK)
             # First timestamp of each sequence over all its frames (not only the usable
             # ones), so dropping a bad pose never moves the block boundaries.
-            t_first = frames["timestamp_ns"].astype("Int64").groupby(seq_all).min()
-            t0 = t_first.reindex(seq_names).to_numpy(dtype=np.int64)
+            t_first = frames["timestamp_ns"].astype("Int64").groupby(seq_all[0]).min()
+            used = np.flatnonzero(np.bincount(seq_all[0][rows], minlength=len(seq_all[1])))
+            t0 = t_first.reindex(used).to_numpy(dtype=np.int64)
             block_ns = round(block_s * _NS)
             k = (t - t0[seq_codes]) // block_ns
             parts.append(k)
@@ -498,11 +498,12 @@ def default_block_s(frames: pd.DataFrame, rows: IntArray | None = None) -> float
     """
     if "timestamp_ns" not in frames.columns or "sequence" not in frames.columns:
         return DEFAULT_BLOCK_S
-    sub = frames.iloc[rows] if rows is not None else frames
+    sub = frames[["timestamp_ns", "sequence"]]
+    sub = sub.iloc[rows] if rows is not None else sub
     t = sub["timestamp_ns"]
     if t.isna().all():
         return DEFAULT_BLOCK_S
-    span_ns = t.groupby(sub["sequence"].astype(str), observed=True).agg(lambda v: v.max() - v.min())
+    span_ns = t.groupby(str_codes(sub["sequence"])[0]).agg(lambda v: v.max() - v.min())
     span = float(span_ns.max()) / _NS / BLOCKS_PER_SEQUENCE
     if not math.isfinite(span) or span <= 0:
         return DEFAULT_BLOCK_S
@@ -575,16 +576,15 @@ def _run(
     block_default = g.by == "block" and g.block_s is None
     if block_default:
         g = dataclasses.replace(g, block_s=default_block_s(frames, rows))
-    groups = _groups(
-        frames, rows, by=g.by, block_s=g.block_s or DEFAULT_BLOCK_S, stratify=g.stratify
-    )
+    seq_all = str_codes(frames["sequence"])
+    block_s = g.block_s or DEFAULT_BLOCK_S
+    groups = _groups(frames, rows, by=g.by, block_s=block_s, stratify=g.stratify, seq_all=seq_all)
     _check_enough_groups(groups, g, column, names, fractions)
     gpart, warnings = _assign(groups, fractions, int(g.seed))
     label = gpart[groups.gid]  # per usable row
 
     keep_u = np.ones(len(rows), dtype=bool)
-    seq_codes = np.unique(frames["sequence"].astype(str).to_numpy()[rows], return_inverse=True)[1]
-    seq_codes = seq_codes.astype(np.int64).reshape(-1)
+    seq_codes = used_codes(seq_all[0][rows], seq_all[1])[0]
     gap_dropped = dict.fromkeys(names, 0)
     t = _row_times(frames, rows, g)
     if g.gap_s > 0:
@@ -757,7 +757,7 @@ def split_dataset(
             # missing, for the message); the output is written from Arrow.
             names = src.table.column_names
             strat = [stratify] if stratify in names else names if stratify is not None else []
-            frames = src.frames(["frame_id", "sequence", "timestamp_ns", "x", "y", "yaw", *strat])
+            frames = src.kernel_frames(["frame_id", "sequence", "timestamp_ns", *_POSE, *strat])
         common: dict[str, Any] = {
             "by": by,
             "block_s": block_s,
@@ -801,7 +801,7 @@ def split_dataset(
         else:
             kept = result.values[result.keep]
             if result.report.column == "split":
-                column = pa.array(kept, type=pa.string())
+                column = dictionary_strings(kept)
             else:
                 column = pa.array(kept.astype(np.int16), type=pa.int16())
             out = write_derived_table(

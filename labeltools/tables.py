@@ -63,13 +63,18 @@ def read_table(path: PathLike, *, kind: TableKind) -> pd.DataFrame:
     return _to_pandas(_read_arrow(path, kind=kind))
 
 
-def _read_arrow(path: PathLike, *, kind: TableKind) -> pa.Table:
-    """:func:`read_table` before the pandas conversion: the validated Arrow table."""
+def _read_arrow(path: PathLike, *, kind: TableKind, data: pa.Buffer | None = None) -> pa.Table:
+    """:func:`read_table` before the pandas conversion: the validated Arrow table.
+
+    ``data``: the file's bytes already in memory (e.g. a memory map of ``path``), parsed
+    without reading the file again; ``path`` then only names it in messages.
+    """
     p = Path(path)
-    if not p.exists():
+    if data is None and not p.exists():
         raise InputError(f"{p} does not exist")
     try:
-        table = pq.read_table(p)
+        # From memory: one file, no dataset discovery (nor the pyarrow.dataset import).
+        table = pq.read_table(p) if data is None else pq.ParquetFile(pa.BufferReader(data)).read()
     except (pa.ArrowInvalid, OSError) as exc:
         raise InputError(f"{p} is not a readable Parquet file: {exc}") from exc
     check_version(table.schema, source=p)

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from labeltools._codes import str_codes
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, heading_bin, pose_arrays
@@ -453,7 +454,8 @@ def thin_frames(
     if by_sequence:
         if "sequence" not in frames.columns:
             raise InputError("by_sequence needs a 'sequence' column")
-        groups = frames["sequence"].astype(str).to_numpy()
+        # Codes in the order of the sequence names, as strings: the same groups.
+        groups = str_codes(frames["sequence"])[0]
     cells = _cells(xs, y, cell=cell_v, yaw=yaw, yaw_bins=yaw_bins, groups=groups)
     keep, counts = _thin_cells(cells, int(threshold), t=t, seed=seed)
     occupied_after, max_after = _cell_stats(cells, keep[cells.usable])
@@ -513,7 +515,7 @@ def thin_dataset(
         # A folder is read as Arrow: the kernel gets only the columns it reads, and the
         # kept rows are written from Arrow (the same bytes as through pandas).
         cols = ["x", "y", "yaw", "timestamp_ns", *(["sequence"] if by_sequence else [])]
-        frames = src.frames if isinstance(src, Dataset) else src.frames(cols)
+        frames = src.frames if isinstance(src, Dataset) else src.kernel_frames(cols)
         result = thin_frames(
             frames,
             threshold=threshold,

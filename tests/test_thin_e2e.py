@@ -1,5 +1,7 @@
 """thin and split on a folder (read as Arrow, written from Arrow) give the same dataset as the
-pandas path (a :class:`Dataset` in memory): frames.parquet bytes, card, images."""
+pandas path (a :class:`Dataset` in memory): frames.parquet bytes, card, images; and the fast
+paths under them (one memory-mapped read that is also fingerprinted, string codes without a
+Python string per row, card counts from dictionary codes) give what the plain ones give."""
 
 from __future__ import annotations
 
@@ -10,13 +12,17 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pytest
 
+from labeltools._codes import dictionary_strings, str_codes, used_codes
+from labeltools.card import fingerprint, fingerprint_bytes
 from labeltools.dataset import Card, open_writer, read_dataset
 from labeltools.errors import InputError
-from labeltools.frames_arrow import card_counts
+from labeltools.frames_arrow import card_counts, read_hashed
 from labeltools.schema import validate
-from labeltools.splits import split_dataset
+from labeltools.splits import assign_splits, split_dataset
+from labeltools.tables import _read_arrow
 from labeltools.thinning import thin_dataset
 from tests.factories.frames import make_frames, to_arrow
 
@@ -130,3 +136,109 @@ def test_missing_image_named_as_on_the_pandas_path(
         messages.append(str(exc.value))
         assert not (tmp_path / f"out{i}").exists()
     assert messages[0] == messages[1]
+
+
+# ----------------------------------------------------------------------------- fast paths
+
+
+def test_read_hashed_matches_the_plain_read_and_fingerprint(sources: dict[str, Path]) -> None:
+    path = sources["plain"] / "frames.parquet"
+    table, fp = read_hashed(path)
+    plain = _read_arrow(path, kind="frames")
+    assert table.schema.equals(plain.schema, check_metadata=True)
+    assert table.to_pandas().equals(plain.to_pandas())  # (NaN poses: equal as NaN)
+    assert fp.result() == fingerprint(sources["plain"]) == fingerprint(path)
+    assert fp.result().startswith("sha256:")
+
+
+def test_fingerprint_bytes_matches_fingerprint_whole_and_partial(tmp_path: Path) -> None:
+    data = np.random.default_rng(5).bytes((32 << 20) + 12345)  # over the partial threshold
+    path = tmp_path / "blob.bin"
+    path.write_bytes(data)
+    for limit in (1 << 10, 64 << 20):  # partial (size, head, tail), then whole
+        want = fingerprint(path, full_limit=limit)
+        assert fingerprint_bytes(memoryview(data), full_limit=limit) == want
+    assert fingerprint(path, full_limit=1 << 10).startswith("partial-sha256:")
+    assert fingerprint_bytes(memoryview(b"abc")) == fingerprint(_small(tmp_path, b"abc"))
+
+
+def _small(tmp_path: Path, data: bytes) -> Path:
+    p = tmp_path / "small.bin"
+    p.write_bytes(data)
+    return p
+
+
+def test_read_hashed_names_an_unreadable_file(tmp_path: Path) -> None:
+    bad = tmp_path / "frames.parquet"
+    bad.write_bytes(b"not parquet at all")
+    with pytest.raises(InputError, match="frames.parquet is not a readable Parquet file"):
+        read_hashed(bad)
+    with pytest.raises(InputError, match="does not exist"):
+        read_hashed(tmp_path / "missing.parquet")
+
+
+def _str_codes_cases() -> dict[str, pd.Series]:
+    rng = np.random.default_rng(7)
+    unsorted = ["c2", "b", "a", "c10"]
+    return {
+        "categorical": pd.Series(pd.Categorical(rng.choice(unsorted, 500), categories=unsorted)),
+        "str": pd.Series(rng.choice(["x", "y", "z"], 500)).astype("str"),
+        "object": pd.Series(list(rng.choice(np.array([1, "1", "a", 2.5], dtype=object), 500))),
+        "int": pd.Series(rng.integers(0, 20, 500)),
+        "nullable int": pd.Series(pd.array(rng.integers(0, 5, 500), dtype="Int16")),
+        "empty": pd.Series([], dtype=object),
+    }
+
+
+@pytest.mark.parametrize("case", list(_str_codes_cases()))
+def test_str_codes_are_np_unique_of_the_strings(case: str) -> None:
+    s = _str_codes_cases()[case]
+    names, inverse = np.unique(s.astype(str).to_numpy(), return_inverse=True)
+    codes, got = str_codes(s)
+    assert list(got) == list(names)
+    assert codes.tolist() == inverse.reshape(-1).tolist()
+    rows = np.flatnonzero(np.arange(len(s)) % 3 == 0)
+    sub_names, sub_inv = np.unique(s.astype(str).to_numpy()[rows], return_inverse=True)
+    sub_codes, sub_got = used_codes(codes[rows], got)
+    assert list(sub_got) == list(sub_names)
+    assert sub_codes.tolist() == sub_inv.reshape(-1).tolist()
+
+
+def test_str_codes_with_nulls_take_the_null_name() -> None:
+    s = pd.Series(pd.Categorical([None if i % 7 == 0 else f"r{i % 3}" for i in range(200)]))
+    want = s.astype(object).where(s.notna(), "<null>").astype(str).to_numpy()
+    names, inverse = np.unique(want, return_inverse=True)
+    codes, got = str_codes(s, null="<null>")
+    assert list(got) == list(names) and "<null>" in list(got)
+    assert codes.tolist() == inverse.reshape(-1).tolist()
+
+
+def test_dictionary_strings_is_the_schema_cast() -> None:
+    values = np.asarray(["val", "train", "test", "train", "val"] * 40, dtype=object)
+    want = pa.array(values, type=pa.string()).cast(pa.dictionary(pa.int32(), pa.string()))
+    got = dictionary_strings(values)
+    assert got.equals(want)
+    assert got.dictionary.to_pylist() == ["val", "train", "test"]
+
+
+def test_split_is_the_same_for_a_categorical_sequence(sources: dict[str, Path]) -> None:
+    # Sequence codes follow the names as strings, not a categorical's category order, so
+    # the block start of every sequence is its own.
+    frames = read_dataset(sources["gaps"]).frames
+    frames = frames[frames["timestamp_ns"].notna()].reset_index(drop=True)
+    as_str = frames.assign(sequence=frames["sequence"].astype(str))
+    order = sorted(set(as_str["sequence"]), reverse=True)
+    as_cat = frames.assign(sequence=pd.Categorical(as_str["sequence"], categories=order))
+    cases: list[dict[str, Any]] = [{}, {"block_s": 3.0, "gap_s": 1.0, "stratify": "room"}]
+    for kwargs in cases:
+        a, b = assign_splits(as_str, **kwargs), assign_splits(as_cat, **kwargs)
+        assert a.values.tolist() == b.values.tolist()
+        assert a.report == b.report
+    assert a.report.gap_dropped != dict.fromkeys(a.report.gap_dropped, 0)
+
+
+def test_card_counts_sum_codes_of_chunks_with_their_own_dictionaries() -> None:
+    one = pa.array(["a", "b", None, "a"]).dictionary_encode()
+    two = pa.array(["b", "c", "b"]).dictionary_encode()
+    table = pa.table({"sequence": pa.chunked_array([one, two])})
+    assert card_counts(table) == {"frames": 7, "per_sequence": {"a": 2, "b": 3, "c": 1}}
