@@ -1,4 +1,4 @@
-"""Overhead renderer: ``OverheadRenderer.render`` against its reference path, same session.
+"""Overhead renderer against its reference path, and whole sessions against today's path.
 
 The session is the one ``render_session`` (and ``labeltools simulate``) renders for
 ``--seconds`` at 30 fps (default 120 s, 3600 frames, 1280x720, seed 0, occlusion on):
@@ -9,26 +9,33 @@ first so load from other processes hits both alike. Every pair of frames must be
 byte for byte. Printed: wall-clock and CPU seconds (all threads) of each path over the
 session, and their ratio.
 
-``--session`` also times the whole ``render_session`` (frames, mp4v encoding, truth,
-onboard images) with each path, ``--repeat`` times in the order reference, render, render,
-reference, ... and prints best against best: encoding is a fixed cost the renderer does
-not touch, so this ratio is smaller.
+``--session`` also times the whole session (frames, mp4v encoding, truth, onboard
+images), ``--repeat`` times per path in the order today, now, now, today, ...: "today" is
+the path ``render_session`` took before its steps overlapped (every step in turn on one
+thread, the trajectory drawn through ``_Region._clear_reference`` and
+``_advance_reference``), "now" is ``render_session`` itself. Both write the same bytes
+(checked on the first pair). Printed: best wall-clock seconds of each, their ratio, and
+CPU seconds (all threads).
 
 Run: ``.venv/bin/python benchmarks/bench_synth.py [--seconds S] [--distort] [--session]
-[--repeat N]``
+[--repeat N] [--session-only]``
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import hashlib
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from labeltools.synth import SessionSpec, render_session
+from labeltools.synth import SessionSpec, render_session, trajectory
+from labeltools.synth import session as synth_session
 from labeltools.synth.renderer import OverheadRenderer
 from labeltools.synth.session import _timeline
 
@@ -78,18 +85,58 @@ def compare(spec: SessionSpec) -> tuple[list[float], list[float], int]:
     return wall, cpu, bad
 
 
-def session_seconds(spec: SessionSpec, *, reference: bool) -> float:
-    """Wall-clock seconds of ``render_session(spec)`` with the fast or the reference path."""
-    saved = OverheadRenderer.render
-    if reference:
-        OverheadRenderer.render = OverheadRenderer._render_reference  # type: ignore[method-assign]
+@contextlib.contextmanager
+def todays_trajectory() -> Iterator[None]:
+    """Draw trajectories the way ``render_session`` did before (the reference steps)."""
+    region, saved = trajectory._Region, (trajectory._Region.clear, trajectory._advance)
+    region.clear = region._clear_reference  # type: ignore[method-assign]
+    trajectory._advance = trajectory._advance_reference
     try:
-        with tempfile.TemporaryDirectory(prefix="bench_synth.") as tmp:
-            t0 = time.perf_counter()
-            render_session(Path(tmp) / "s", spec)
-            return time.perf_counter() - t0
+        yield
     finally:
-        OverheadRenderer.render = saved  # type: ignore[method-assign]
+        region.clear, trajectory._advance = saved  # type: ignore[method-assign]
+
+
+def run_session(spec: SessionSpec, out: Path, *, today: bool) -> tuple[float, float]:
+    """Wall-clock and CPU seconds of writing ``spec``'s session to ``out`` today's way
+    (serial, reference trajectory) or with ``render_session``."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    if today:
+        with todays_trajectory():
+            synth_session._render(out, spec, overwrite=False, progress=None, overlap=False)
+    else:
+        render_session(out, spec)
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def digest(root: Path) -> dict[str, str]:
+    """SHA-256 of every file under ``root``."""
+    return {
+        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def compare_sessions(spec: SessionSpec, repeat: int) -> bool:
+    """Time today's session path against ``render_session``, interleaved; print the best
+    of each and their ratio. Returns whether both wrote the same bytes."""
+    runs: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+    same = True
+    for i in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="bench_synth.") as tmp:
+            for today in (True, False) if i % 2 == 0 else (False, True):
+                out = Path(tmp) / ("today" if today else "now")
+                runs[today].append(run_session(spec, out, today=today))
+            if i == 0:
+                same = digest(Path(tmp) / "today") == digest(Path(tmp) / "now")
+    (base, base_cpu), (new, new_cpu) = min(runs[True]), min(runs[False])
+    print(
+        f"session    today {base:7.1f} s wall {base_cpu:7.1f} s CPU   "
+        f"now {new:7.1f} s wall {new_cpu:7.1f} s CPU   (best of {repeat})"
+    )
+    print(f"session    {base / new:5.2f}x wall {base_cpu / new_cpu:5.2f}x CPU, same bytes {same}")
+    return same
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,31 +144,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=120.0, help="session length (default 120)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--distort", action="store_true", help="render with radial distortion")
-    ap.add_argument("--session", action="store_true", help="also time render_session")
-    ap.add_argument("--repeat", type=int, default=1, help="render_session runs per path")
+    ap.add_argument("--session", action="store_true", help="also time the whole session")
+    ap.add_argument("--session-only", action="store_true", help="time only the whole session")
+    ap.add_argument("--repeat", type=int, default=1, help="session runs per path")
     args = ap.parse_args(argv)
     spec = SessionSpec(seed=args.seed, n_frames=round(args.seconds * 30), distort=args.distort)
     print(
         f"session: {args.seconds:g} s, {spec.n_frames} frames {spec.width}x{spec.height}, "
         f"seed {spec.seed}, distort {spec.distort}"
     )
-    wall, cpu, bad = compare(spec)
-    for name, w, c in zip(("reference", "render"), wall, cpu, strict=True):
-        print(
-            f"{name:10s} {w:7.1f} s wall {c:7.1f} s CPU   {1e3 * w / spec.n_frames:6.2f} ms/frame"
-        )
-    print(f"ratio      {wall[0] / wall[1]:5.2f}x wall {cpu[0] / cpu[1]:5.2f}x CPU")
-    print(f"identical  {spec.n_frames - bad} of {spec.n_frames} frames")
-    if args.session:
-        runs: dict[bool, list[float]] = {True: [], False: []}
-        for i in range(args.repeat):
-            for reference in (True, False) if i % 2 == 0 else (False, True):
-                runs[reference].append(session_seconds(spec, reference=reference))
-        base, new = min(runs[True]), min(runs[False])
-        print(
-            f"render_session: reference {base:.1f} s, render {new:.1f} s (best of "
-            f"{args.repeat}), {base / new:.2f}x"
-        )
+    bad = 0
+    if not args.session_only:
+        wall, cpu, bad = compare(spec)
+        for name, w, c in zip(("reference", "render"), wall, cpu, strict=True):
+            print(
+                f"{name:10s} {w:7.1f} s wall {c:7.1f} s CPU   "
+                f"{1e3 * w / spec.n_frames:6.2f} ms/frame"
+            )
+        print(f"ratio      {wall[0] / wall[1]:5.2f}x wall {cpu[0] / cpu[1]:5.2f}x CPU")
+        print(f"identical  {spec.n_frames - bad} of {spec.n_frames} frames")
+    if args.session or args.session_only:
+        bad += not compare_sessions(spec, args.repeat)
     return 1 if bad else 0
 
 

@@ -81,6 +81,13 @@ class _Background:
     """Scratch copy of ``canvas`` (restored after each frame)."""
 
 
+def _restore(bg: _Background, crect: _Rect) -> None:
+    """Put the canvas back into ``bg.work`` over ``crect`` (after painting there)."""
+    bg.work[crect.y0 : crect.y1, crect.x0 : crect.x1] = bg.canvas[
+        crect.y0 : crect.y1, crect.x0 : crect.x1
+    ]
+
+
 def _gain_and_noise(
     img: UInt8Array, gain: float, noise: UInt8Array, *, out: UInt8Array | None = None
 ) -> UInt8Array:
@@ -470,8 +477,6 @@ class OverheadRenderer:
         self, bg: _Background, x: float, y: float, yaw: float, pool: Executor | None
     ) -> _Region | None:
         """The robot part of :meth:`_render_reference`, through :class:`_FastPaint`."""
-        import cv2
-
         w, h, r = self.width, self.height, self._blur_r
         shape = self._robot_shape(x, y, yaw)
         crect = shape.rect
@@ -498,23 +503,31 @@ class OverheadRenderer:
                 )
                 self._paint_robot_fast(paint, shape)
                 paint.done()
-                e = self._distorted_rect(crect).grow(2 * r, w, h)
-                sharp = np.asarray(
-                    cv2.remap(
-                        bg.work,
-                        self._undist.map_x[e.y0 : e.y1, e.x0 : e.x1],
-                        self._undist.map_y[e.y0 : e.y1, e.x0 : e.x1],
-                        cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE,
-                    ),
-                    dtype=np.uint8,
-                )
+                e, sharp = self._through_lens(bg.work, crect)
             finally:
-                bg.work[crect.y0 : crect.y1, crect.x0 : crect.x1] = bg.canvas[
-                    crect.y0 : crect.y1, crect.x0 : crect.x1
-                ]
-        if e.empty:
-            return None
+                _restore(bg, crect)
+        return None if e.empty else self._blurred_region(sharp, e)
+
+    def _through_lens(self, work: UInt8Array, crect: _Rect) -> tuple[_Rect, UInt8Array]:
+        """The output pixels that canvas ``crect`` of ``work`` reaches, grown by the blur's
+        reach, and their sharp values (``work`` remapped through the lens)."""
+        import cv2
+
+        assert self._undist is not None
+        e = self._distorted_rect(crect).grow(2 * self._blur_r, self.width, self.height)
+        sharp = cv2.remap(
+            work,
+            self._undist.map_x[e.y0 : e.y1, e.x0 : e.x1],
+            self._undist.map_y[e.y0 : e.y1, e.x0 : e.x1],
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        return e, np.asarray(sharp, dtype=np.uint8)
+
+    def _blurred_region(self, sharp: UInt8Array, e: _Rect) -> _Region:
+        """``sharp`` (output pixels ``e``) blurred, less the border the blur cannot reach
+        from inside ``e`` (none at the image's edges)."""
+        w, h, r = self.width, self.height, self._blur_r
         blurred = self._blur(sharp)
         ix0 = e.x0 + (r if e.x0 > 0 else 0)
         iy0 = e.y0 + (r if e.y0 > 0 else 0)
@@ -556,27 +569,11 @@ class OverheadRenderer:
                 paint = _Paint(bg.work, crect, self.supersample)
                 self._paint_robot(paint, x, y, yaw)
                 paint.done()
-                e = self._distorted_rect(crect).grow(2 * r, w, h)
-                sharp = np.asarray(
-                    cv2.remap(
-                        bg.work,
-                        self._undist.map_x[e.y0 : e.y1, e.x0 : e.x1],
-                        self._undist.map_y[e.y0 : e.y1, e.x0 : e.x1],
-                        cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE,
-                    ),
-                    dtype=np.uint8,
-                )
-                bg.work[crect.y0 : crect.y1, crect.x0 : crect.x1] = bg.canvas[
-                    crect.y0 : crect.y1, crect.x0 : crect.x1
-                ]
+                e, sharp = self._through_lens(bg.work, crect)
+                _restore(bg, crect)
             if not e.empty:
-                blurred = self._blur(sharp)
-                ix0 = e.x0 + (r if e.x0 > 0 else 0)
-                iy0 = e.y0 + (r if e.y0 > 0 else 0)
-                ix1 = e.x1 - (r if e.x1 < w else 0)
-                iy1 = e.y1 - (r if e.y1 < h else 0)
-                frame[iy0:iy1, ix0:ix1] = blurred[iy0 - e.y0 : iy1 - e.y0, ix0 - e.x0 : ix1 - e.x0]
+                reg = self._blurred_region(sharp, e)
+                frame[reg.y0 : reg.y1, reg.x0 : reg.x1] = reg.pixels
         amp, freq, phase = self._flicker
         gain = (
             1.0

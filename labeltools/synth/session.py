@@ -23,10 +23,12 @@ ahead of it: an image captured at overhead time ``t`` is stamped ``t + offset``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import time
 from collections.abc import Callable
+from concurrent import futures
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -34,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from labeltools._io import atomic_dir, check_output
-from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
+from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, UInt8Array
 from labeltools.arena import ArenaSpec, marker_corners, save_arena, save_camera
 from labeltools.camera import save_onboard_camera
 from labeltools.errors import DependencyError
@@ -59,6 +61,8 @@ from labeltools.synth.spec import SessionSpec
 from labeltools.synth.trajectory import LEAD_NS, frame_times, make_trajectory
 
 if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
     import pandas as pd
 
 __all__ = ["EPOCH_BASE_NS", "render_session"]
@@ -85,6 +89,10 @@ def render_session(
     the same: keywords other than ``overwrite`` and ``progress`` are
     :class:`~labeltools.synth.SessionSpec` fields, and override those of ``spec``.
 
+    The work overlaps: the video is encoded on a thread of its own while the next frames
+    render, and the truth tables and onboard images are written on another; the files
+    are byte for byte those of doing one step after the other.
+
     Args:
         out_dir: output directory; must not exist unless ``overwrite``.
         spec: what to render (default ``SessionSpec()``).
@@ -103,24 +111,63 @@ def render_session(
         spec = SessionSpec(**overrides)
     elif overrides:
         spec = dataclasses.replace(spec, **overrides)
+    return _render(out_dir, spec, overwrite=overwrite, progress=progress, overlap=True)
+
+
+def _render(
+    out_dir: PathLike,
+    spec: SessionSpec,
+    *,
+    overwrite: bool,
+    progress: Callable[[int], None] | None,
+    overlap: bool,
+) -> SessionInfo:
+    """:func:`render_session`; ``overlap=False`` runs every step in turn on this thread
+    (the path the tests hold the overlapped one to, byte for byte)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     arena = spec.arena()
     camera = spec.camera(arena)
     check_output(out_dir, overwrite=overwrite, kind="session")  # fail before the rendering
     started = time.perf_counter()
     r_scene, r_traj, r_time, r_frames, r_onboard = np.random.default_rng(spec.seed).spawn(5)
-    tl = _timeline(spec, arena, camera, r_time=r_time, r_traj=r_traj)
-    renderer = OverheadRenderer(
-        arena,
-        camera,
-        rng=r_scene,
-        supersample=spec.supersample,
-        occluded_anchor=spec.occluded_anchor if spec.occlude else None,
-    )
-    with atomic_dir(out_dir, overwrite=overwrite, kind="session") as tmp:
-        _write_session(tmp, spec, tl, arena, camera, renderer, r_frames, r_onboard, progress)
+    with ThreadPoolExecutor(1, thread_name_prefix="labeltools-session") as side:
+        make_renderer = functools.partial(
+            OverheadRenderer,
+            arena,
+            camera,
+            rng=r_scene,
+            supersample=spec.supersample,
+            occluded_anchor=spec.occluded_anchor if spec.occlude else None,
+        )
+        # The renderer's backgrounds and the trajectory draw from their own generators.
+        pending = side.submit(make_renderer) if overlap else None
+        tl = _timeline(spec, arena, camera, r_time=r_time, r_traj=r_traj)
+        renderer = make_renderer() if pending is None else pending.result()
+        with atomic_dir(out_dir, overwrite=overwrite, kind="session") as tmp:
+            _write_session(
+                tmp,
+                spec,
+                tl,
+                (arena, camera, renderer),
+                (r_frames, r_onboard),
+                progress,
+                side=side if overlap else None,
+            )
     root = Path(out_dir)
     elapsed = time.perf_counter() - started
     log.info("rendered %d frames into %s in %.1f s", spec.n_frames, root, elapsed)
+    return _session_info(root, spec, tl, arena, camera, elapsed)
+
+
+def _session_info(
+    root: Path,
+    spec: SessionSpec,
+    tl: _Timeline,
+    arena: ArenaSpec,
+    camera: SynthCamera,
+    elapsed: float,
+) -> SessionInfo:
     return SessionInfo(
         root=root,
         video=root / VIDEO,
@@ -255,23 +302,31 @@ def _write_session(
     tmp: Path,
     spec: SessionSpec,
     tl: _Timeline,
-    arena: ArenaSpec,
-    camera: SynthCamera,
-    renderer: OverheadRenderer,
-    r_frames: np.random.Generator,
-    r_onboard: np.random.Generator,
+    scene: tuple[ArenaSpec, SynthCamera, OverheadRenderer],
+    rngs: tuple[np.random.Generator, np.random.Generator],
     progress: Callable[[int], None] | None,
+    *,
+    side: Executor | None,
 ) -> None:
-    """Write every file of the session into ``tmp`` (the atomic directory)."""
-    from labeltools.dataset import write_table
+    """Write every file of the session into ``tmp`` (the atomic directory).
 
+    With ``side``, the tables and onboard images are written there while this thread
+    renders the video (nothing they use is shared with it); else one after the other.
+    """
+    arena, camera, renderer = scene
+    r_frames, r_onboard = rngs
     save_arena(arena, tmp / ARENA_FILE)
     save_camera(camera.spec, tmp / CAMERA_FILE)
-    _write_video(tmp, spec, tl, renderer, r_frames, progress)
-    write_table(_truth_table(spec, tl), tmp / TRUTH, kind="poses", metadata=_META)
-    names = write_onboard(tmp / ONBOARD_DIR, tl.onb_stamp, tl.onb_poses, arena=arena, rng=r_onboard)
-    save_onboard_camera(simulated_camera(), tmp / ONBOARD_CAMERA_FILE)
-    write_table(_onboard_table(tl, names), tmp / ONBOARD_TRUTH, kind="poses", metadata=_META)
+    if side is None:
+        _write_video(tmp, spec, tl, renderer, r_frames, progress, overlap=False)
+        _write_tables_and_onboard(tmp, spec, tl, arena, r_onboard)
+    else:
+        rest = side.submit(_write_tables_and_onboard, tmp, spec, tl, arena, r_onboard)
+        try:
+            _write_video(tmp, spec, tl, renderer, r_frames, progress, overlap=True)
+        finally:
+            futures.wait([rest])  # never leave it writing into a directory being removed
+        rest.result()
     doc = session_doc(
         spec,
         arena=arena,
@@ -285,6 +340,18 @@ def _write_session(
     (tmp / SESSION_JSON).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
 
 
+def _write_tables_and_onboard(
+    tmp: Path, spec: SessionSpec, tl: _Timeline, arena: ArenaSpec, rng: np.random.Generator
+) -> None:
+    """The truth tables, onboard images and onboard camera file."""
+    from labeltools.dataset import write_table
+
+    write_table(_truth_table(spec, tl), tmp / TRUTH, kind="poses", metadata=_META)
+    names = write_onboard(tmp / ONBOARD_DIR, tl.onb_stamp, tl.onb_poses, arena=arena, rng=rng)
+    save_onboard_camera(simulated_camera(), tmp / ONBOARD_CAMERA_FILE)
+    write_table(_onboard_table(tl, names), tmp / ONBOARD_TRUTH, kind="poses", metadata=_META)
+
+
 def _write_video(
     tmp: Path,
     spec: SessionSpec,
@@ -292,8 +359,15 @@ def _write_video(
     renderer: OverheadRenderer,
     rng: np.random.Generator,
     progress: Callable[[int], None] | None,
+    *,
+    overlap: bool,
 ) -> None:
-    """Render every overhead frame into the video and its timestamp into the times CSV."""
+    """Render every overhead frame into the video and its timestamp into the times CSV.
+
+    With ``overlap`` the frames are encoded by an :class:`_Encoder` thread while the next
+    ones render (OpenCV lets go of the GIL while it encodes); the encoder gets the same
+    frames in the same order, so the same bytes.
+    """
     import cv2
 
     writer = cv2.VideoWriter(
@@ -305,6 +379,8 @@ def _write_video(
             "with its bundled FFmpeg"
         )
     times = tl.times
+    encoder = _Encoder(writer) if overlap else None
+    write = writer.write if encoder is None else encoder.write
     try:
         with (tmp / TIMES).open("w", encoding="utf-8", newline="\n") as csv:
             csv.write("frame,timestamp_ns\n")
@@ -318,12 +394,52 @@ def _write_video(
                     time_s=(int(times[i]) - tl.t0) * 1e-9,
                     occluded=bool(tl.occluded[i]),
                 )
-                writer.write(img)
+                write(img)
                 csv.write(f"{i},{int(times[i])}\n")
                 if progress is not None:
                     progress(1)
     finally:
+        failed = None if encoder is None else encoder.stop()
         writer.release()
+    if failed is not None:
+        raise failed
+
+
+class _Encoder:
+    """Feeds a ``cv2.VideoWriter`` from a thread of its own, through a bounded queue.
+
+    :meth:`write` hands a frame over (blocking while ``depth`` frames wait, so memory stays
+    bounded); :meth:`stop` lets the thread finish the queue and returns what the writer
+    raised, if anything (later frames are then dropped, and :meth:`write` raises it).
+    """
+
+    def __init__(self, writer: Any, *, depth: int = 4) -> None:
+        import queue
+        import threading
+
+        self._writer = writer
+        self._queue: queue.Queue[UInt8Array | None] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="labeltools-encode", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (img := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._writer.write(img)
+                except BaseException as exc:  # handed to the rendering thread
+                    self._error = exc
+
+    def write(self, img: UInt8Array) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(img)
+
+    def stop(self) -> BaseException | None:
+        self._queue.put(None)
+        self._thread.join()
+        return self._error
 
 
 def _truth_table(spec: SessionSpec, tl: _Timeline) -> pd.DataFrame:

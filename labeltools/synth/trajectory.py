@@ -85,6 +85,31 @@ def _arc(
     return x + chord * np.cos(mid), y + chord * np.sin(mid), th + dth
 
 
+def _advance(
+    x: float, y: float, th: float, v: float, w: float, tau: float
+) -> tuple[float, float, float]:
+    """:func:`_arc` of one state, as floats: the same operations without array overhead.
+
+    NumPy's ``sin`` and ``cos`` (not :mod:`math`'s, which may round differently) on the
+    same operands, and ``sinc`` spelt out (``sin(pi u) / (pi u)``, 1 at 0), so the same
+    numbers: a trajectory takes one step per 2 ms.
+    """
+    dth = w * tau
+    arg = np.pi * (dth / (2.0 * np.pi))
+    sinc = float(np.sin(arg)) / arg if arg != 0.0 else 1.0
+    chord = v * tau * sinc
+    mid = th + dth / 2.0
+    return x + chord * float(np.cos(mid)), y + chord * float(np.sin(mid)), th + dth
+
+
+def _advance_reference(
+    x: float, y: float, th: float, v: float, w: float, tau: float
+) -> tuple[float, float, float]:
+    """:func:`_advance` through :func:`_arc` (the baseline of ``benchmarks/bench_synth.py``)."""
+    nx, ny, nth = _arc(x, y, th, v=v, w=w, tau=tau)
+    return float(nx), float(ny), float(nth)
+
+
 class _Region:
     """Where the robot may be: a rectangle minus keep-out discs."""
 
@@ -95,6 +120,7 @@ class _Region:
     ) -> None:
         self.bounds = bounds
         self.keep_out = [(float(a), float(b), float(r) ** 2) for a, b, r in keep_out]
+        self._discs = [(float(a), float(b), float(r)) for a, b, r in keep_out]
 
     def inside(self, x: float, y: float) -> bool:
         x0, y0, x1, y1 = self.bounds
@@ -103,7 +129,71 @@ class _Region:
         return all((x - a) ** 2 + (y - b) ** 2 >= r2 for a, b, r2 in self.keep_out)
 
     def clear(self, x: float, y: float, heading: float, dist: float, curv: float = 0.0) -> bool:
-        """Whether the path of length ``dist`` with curvature ``curv`` (1/mm) stays inside."""
+        """Whether the path of length ``dist`` with curvature ``curv`` (1/mm) stays inside.
+
+        The answer of :meth:`_clear_reference` (drawing a trajectory spends most of its time
+        here), by cheaper steps: the same points by the same arithmetic (on a straight path
+        the heading's sine and cosine taken once, as ``turn`` is zero at every point), the
+        bounds tested on their extremes, and a disc tested point by point only when the
+        box around the points comes near it.
+        """
+        if self._far_from_edges(x, y, dist):
+            return True
+        n = max(2, math.ceil(dist / 15.0))
+        if curv == 0.0:
+            c, sn = math.cos(heading + 0.0), math.sin(heading + 0.0)
+            steps = [dist * i / n for i in range(n + 1)]
+            px, py = [x + s * c for s in steps], [y + s * sn for s in steps]
+        else:
+            px, py = [], []
+            for i in range(n + 1):
+                s = dist * i / n
+                turn = curv * s
+                chord = s * math.sin(turn / 2) / (turn / 2) if abs(turn) > 1e-9 else s
+                mid = heading + turn / 2
+                px.append(x + chord * math.cos(mid))
+                py.append(y + chord * math.sin(mid))
+        return self._all_inside(px, py)
+
+    def _far_from_edges(self, x: float, y: float, dist: float) -> bool:
+        """Whether every point within ``dist`` of (x, y) is inside, by a margin.
+
+        Every point of a path of length ``dist`` from (x, y) is that close; the margin
+        (a micrometre, relative 1e-9) is far above the rounding error of the points.
+        """
+        x0, y0, x1, y1 = self.bounds
+        reach = dist + 1e-3
+        if not (x0 + reach <= x <= x1 - reach and y0 + reach <= y <= y1 - reach):
+            return False
+        return all(
+            (x - a) ** 2 + (y - b) ** 2 >= (r + reach) ** 2 * (1.0 + 1e-9)
+            for a, b, r in self._discs
+        )
+
+    def _all_inside(self, px: list[float], py: list[float]) -> bool:
+        """Whether :meth:`inside` holds at every point (``px[i]``, ``py[i]``)."""
+        if not math.isfinite(sum(px) + sum(py)):
+            return False  # a NaN point is outside; min and max would skip it
+        x0, y0, x1, y1 = self.bounds
+        lox, hix, loy, hiy = min(px), max(px), min(py), max(py)
+        if not (x0 <= lox and hix <= x1 and y0 <= loy and hiy <= y1):
+            return False
+        for a, b, r2 in self.keep_out:
+            dx, dy = max(lox - a, 0.0, a - hix), max(loy - b, 0.0, b - hiy)
+            # The box is this far from the centre: with a margin far above rounding
+            # error, every point's own test passes, so none needs running.
+            if dx * dx + dy * dy >= r2 * (1.0 + 1e-9):
+                continue
+            for qx, qy in zip(px, py, strict=True):
+                if not ((qx - a) ** 2 + (qy - b) ** 2 >= r2):
+                    return False
+        return True
+
+    def _clear_reference(
+        self, x: float, y: float, heading: float, dist: float, curv: float = 0.0
+    ) -> bool:
+        """:meth:`clear` the straightforward way (its specification, and the baseline of
+        ``benchmarks/bench_synth.py``)."""
         n = max(2, math.ceil(dist / 15.0))
         for i in range(n + 1):
             s = dist * i / n
@@ -232,8 +322,7 @@ def make_trajectory(
         v += min(a_dv, max(-a_dv, v_t - v))
         w += min(a_dw, max(-a_dw, w_t - w))
         xs[k], ys[k], ths[k], vs[k], ws[k] = x, y, th, v, w
-        nx, ny, nth = _arc(x, y, th, v=v, w=w, tau=dt)
-        x, y, th = float(nx), float(ny), float(nth)
+        x, y, th = _advance(x, y, th, v, w, dt)
     xs[steps], ys[steps], ths[steps] = x, y, th
     return Trajectory(step_ns=step_ns, x=xs, y=ys, theta=ths, v=vs, omega=ws, lead_ns=lead_ns)
 
