@@ -19,15 +19,29 @@ on the floor and the robot's marker (its height above the floor and heading offs
     offset_x = 0.0     # optional: robot reference point in the marker frame, world units
     offset_y = 0.0
 
+Several robots are an array of tables instead, each with its own marker (and an optional
+``name``); the first is :attr:`ArenaSpec.robot`::
+
+    [[robot]]
+    id = 7
+    size = 90.0
+    height = 150.0
+    name = "scout"     # optional
+    [[robot]]
+    id = 8
+    size = 90.0
+    height = 120.0
+
 Marker corners follow OpenCV's order (top-left, top-right, bottom-right, bottom-left as
 printed); "top" points to world +y when yaw = 0, so corner 0 -> 1 runs along +x.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -90,11 +104,23 @@ class RobotSpec:
     offset_x: float = 0.0
     offset_y: float = 0.0
     """Robot reference point relative to the marker centre, in the marker frame."""
+    name: str | None = None
+    """Optional name (``[[robot]] name``), for summaries and plot legends."""
+
+    @property
+    def label(self) -> str:
+        """``robot 7`` or ``robot 7 (scout)``."""
+        return f"robot {self.id}" + (f" ({self.name})" if self.name else "")
 
 
 @dataclass(frozen=True)
 class ArenaSpec:
-    """Everything the tracker needs to know about the arena."""
+    """Everything the tracker needs to know about the arena.
+
+    ``robots`` are every robot of the arena (a ``[[robot]]`` array of tables), ``robot``
+    the first (the only one of a ``[robot]`` table); ``robots`` defaults to ``(robot,)``,
+    and its first entry is always ``robot`` (a different one is replaced by it).
+    """
 
     dictionary: str
     units: Units
@@ -104,6 +130,28 @@ class ArenaSpec:
     height: float | None = None
     """Optional arena extent (world units), for plots."""
     source: str | None = field(default=None, compare=False)
+    robots: tuple[RobotSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        # ``robot`` wins: ``dataclasses.replace(arena, robot=r)`` (what single-robot code
+        # does) replaces the first robot. Give both to replace the robots.
+        if self.robots[:1] != (self.robot,):
+            object.__setattr__(self, "robots", (self.robot, *self.robots[1:]))
+
+    @property
+    def multi_robot(self) -> bool:
+        """Whether the arena has several robots (poses then carry a ``robot`` column)."""
+        return len(self.robots) > 1
+
+    def robot_by_id(self, marker_id: int) -> RobotSpec | None:
+        for r in self.robots:
+            if r.id == marker_id:
+                return r
+        return None
+
+    def with_robot(self, robot: RobotSpec) -> ArenaSpec:
+        """This arena with ``robot`` as its only robot (what one robot's tracking sees)."""
+        return replace(self, robot=robot, robots=(robot,))
 
     def anchor(self, marker_id: int) -> AnchorSpec | None:
         for a in self.anchors:
@@ -112,7 +160,7 @@ class ArenaSpec:
         return None
 
     def known_ids(self) -> set[int]:
-        return {a.id for a in self.anchors} | {self.robot.id}
+        return {a.id for a in self.anchors} | {r.id for r in self.robots}
 
 
 def _num(d: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
@@ -166,8 +214,22 @@ def load_arena(path: PathLike) -> ArenaSpec:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
+        if _both_robot_forms(text):
+            raise ConfigError(
+                f"arena file {p} has both a [robot] table and [[robot]] tables; write one "
+                "robot as [robot], or every robot (the first included) as [[robot]]"
+            ) from exc
         raise ConfigError(f"arena file {p} is not valid TOML: {exc}") from exc
     return _arena_from_dict(doc, f"arena file {p}")
+
+
+def _both_robot_forms(text: str) -> bool:
+    """Whether ``text`` declares the robot both as a table and as an array of tables."""
+    import re
+
+    single = re.search(r"^\s*\[\s*robot\s*\]", text, flags=re.MULTILINE)
+    many = re.search(r"^\s*\[\[\s*robot\s*\]\]", text, flags=re.MULTILINE)
+    return single is not None and many is not None
 
 
 def _arena_from_dict(doc: dict[str, Any], where: str) -> ArenaSpec:
@@ -214,21 +276,8 @@ def _arena_from_dict(doc: dict[str, Any], where: str) -> ArenaSpec:
                 yaw=math.radians(_num(a, "yaw", w, 0.0)),
             )
         )
-    robot_d = _table(doc, "robot", where)
-    if robot_d is None:
-        raise ConfigError(f"{where}: missing [robot] table (id, size, height)")
-    w = f"{where}: [robot]"
-    robot = RobotSpec(
-        id=_int(robot_d, "id", w),
-        size=_num(robot_d, "size", w),
-        height=_num(robot_d, "height", w, 0.0),
-        yaw_offset=math.radians(_num(robot_d, "yaw_offset", w, 0.0)),
-        offset_x=_num(robot_d, "offset_x", w, 0.0),
-        offset_y=_num(robot_d, "offset_y", w, 0.0),
-    )
-    if robot.size <= 0:
-        raise ConfigError(f"{w}: size must be positive, got {robot.size}")
-    ids = [a.id for a in anchors] + [robot.id]
+    robots = _robots(doc, where)
+    ids = [a.id for a in anchors] + [r.id for r in robots]
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
         raise ConfigError(f"{where}: duplicate marker id(s) {dup}; every marker needs its own id")
@@ -242,22 +291,72 @@ def _arena_from_dict(doc: dict[str, Any], where: str) -> ArenaSpec:
         width, height = _num(extent, "width", w), _num(extent, "height", w)
         if width <= 0 or height <= 0:
             raise ConfigError(f"{w}: width and height must be positive, got {width}, {height}")
-    _check_scale(anchors, robot, units, where)
+    _check_scale(anchors, robots, units, where)
     return ArenaSpec(
         dictionary=dictionary,
         units=units,
         anchors=tuple(anchors),
-        robot=robot,
+        robot=robots[0],
         width=width,
         height=height,
         source=where.removeprefix("arena file "),
+        robots=tuple(robots),
     )
 
 
-def _check_scale(anchors: list[AnchorSpec], robot: RobotSpec, units: str, where: str) -> None:
+def _robots(doc: dict[str, Any], where: str) -> list[RobotSpec]:
+    """The robots of a ``[robot]`` table (one) or a ``[[robot]]`` array of tables (several).
+
+    TOML itself refuses a file with both forms (a table defined twice); that error is
+    reworded by :func:`load_arena`.
+    """
+    raw = doc.get("robot")
+    if raw is None:
+        raise ConfigError(
+            f"{where}: missing [robot] table (id, size, height), or [[robot]] tables for "
+            "several robots"
+        )
+    if isinstance(raw, dict):
+        return [_robot(raw, f"{where}: [robot]")]
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(
+            f"{where}: 'robot' must be a [robot] table or [[robot]] tables, got {brief(raw)}"
+        )
+    out = []
+    for i, r in enumerate(raw):
+        w = f"{where}: robot #{i + 1}"
+        if not isinstance(r, dict):
+            raise ConfigError(
+                f"{w} must be a table ([[robot]] with id, size, height), got {brief(r)}"
+            )
+        out.append(_robot(r, w))
+    return out
+
+
+def _robot(d: dict[str, Any], w: str) -> RobotSpec:
+    name = d.get("name")
+    if name is not None and (not isinstance(name, str) or not name.strip()):
+        raise ConfigError(f"{w}: 'name' must be a non-empty string, got {brief(name)}")
+    robot = RobotSpec(
+        id=_int(d, "id", w),
+        size=_num(d, "size", w),
+        height=_num(d, "height", w, 0.0),
+        yaw_offset=math.radians(_num(d, "yaw_offset", w, 0.0)),
+        offset_x=_num(d, "offset_x", w, 0.0),
+        offset_y=_num(d, "offset_y", w, 0.0),
+        name=name,
+    )
+    if robot.size <= 0:
+        raise ConfigError(f"{w}: size must be positive, got {robot.size}")
+    return robot
+
+
+def _check_scale(
+    anchors: list[AnchorSpec], robots: list[RobotSpec], units: str, where: str
+) -> None:
     """Refuse sizes that make no sense in ``units`` (millimetre numbers with units = "m")."""
     per_m = _PER_M[units]
-    sizes = [a.size for a in anchors] + [robot.size]
+    sizes = [a.size for a in anchors] + [r.size for r in robots]
     xs = [a.x for a in anchors]
     ys = [a.y for a in anchors]
     span = max(max(xs) - min(xs), max(ys) - min(ys))
@@ -291,16 +390,20 @@ def save_arena(arena: ArenaSpec, path: PathLike) -> None:
             f"yaw = {math.degrees(a.yaw)!r}",
             "",
         ]
-    r = arena.robot
-    lines += [
-        "[robot]",
-        f"id = {r.id}",
-        f"size = {r.size!r}",
-        f"height = {r.height!r}",
-        f"yaw_offset = {math.degrees(r.yaw_offset)!r}",
-    ]
-    if r.offset_x or r.offset_y:
-        lines += [f"offset_x = {r.offset_x!r}", f"offset_y = {r.offset_y!r}"]
+    header = "[[robot]]" if arena.multi_robot else "[robot]"
+    for k, r in enumerate(arena.robots):
+        lines += [
+            *([""] if k else []),
+            header,
+            f"id = {r.id}",
+            f"size = {r.size!r}",
+            f"height = {r.height!r}",
+            f"yaw_offset = {math.degrees(r.yaw_offset)!r}",
+        ]
+        if r.offset_x or r.offset_y:
+            lines += [f"offset_x = {r.offset_x!r}", f"offset_y = {r.offset_y!r}"]
+        if r.name is not None:
+            lines.append(f"name = {json.dumps(r.name)}")
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 

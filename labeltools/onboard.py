@@ -21,6 +21,11 @@ saying whether that interpolation bridged a tracker gap (``interpolated``) or ra
 two consecutive tracked overhead frames (``tracked``). The arena stored with the poses
 (:func:`labeltools.tracking.poses.arena_json`) goes into ``card.extra["arena"]``.
 
+A poses table of several robots (a ``robot`` column, the marker id) holds one trajectory per
+robot: ``robot`` (:attr:`SyncOptions.robot`) picks the one the onboard camera rode on, and
+is required there. The labelled frames then get a ``robot`` column too, and the card's
+``sync`` step records the robot.
+
 Images are **hard-linked** into the dataset's ``images/`` (copied when the dataset is on
 another filesystem): no extra disk space, and the dataset stays valid when the source
 folder is deleted or moved. Frames from a video are encoded as PNG.
@@ -43,6 +48,7 @@ from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, Units
 from labeltools.camera import OnboardCamera, resolve_camera
 from labeltools.errors import InputError, ParameterError
 from labeltools.onboard_frames import OnboardFrames, read_onboard
+from labeltools.onboard_robots import one_robot
 from labeltools.tracking.frames import (
     MAX_MS,
     image_problem,
@@ -97,6 +103,13 @@ QUALITY_COLUMNS: dict[str, str] = {
     "n_anchors": "anchors detected in the overhead frame of the nearer of the two tracked "
     "poses the frame was interpolated between",
 }
+
+
+#: The card's doc of the ``robot`` column sync adds when it picks a robot.
+ROBOT_COLUMN = (
+    "marker id of the robot (in the arena) whose overhead poses label the frame; the onboard "
+    "camera rode on it"
+)
 
 
 @dataclass(frozen=True)
@@ -185,6 +198,10 @@ class SyncOptions:
     skip_bad_images: bool = False
     """Leave out (and count as ``bad-image``) image files that are empty, truncated or
     corrupt, instead of refusing them."""
+    robot: int | None = None
+    """The robot (its marker id) whose poses label the frames: required with a poses table
+    of several robots (a ``robot`` column); with one robot's table it must be that robot's
+    id. The frames then get a ``robot`` column."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_gap_ms) and 0 < self.max_gap_ms <= MAX_MS):
@@ -195,6 +212,12 @@ class SyncOptions:
             raise ParameterError(
                 f"offset_ms must be a finite number of ms, at most {MAX_MS:g} in size, "
                 f"got {self.offset_ms!r}"
+            )
+        if self.robot is not None and (
+            isinstance(self.robot, bool) or not isinstance(self.robot, int) or self.robot < 0
+        ):
+            raise ParameterError(
+                f"robot must be a robot's marker id (a non-negative integer), got {self.robot!r}"
             )
 
 
@@ -209,6 +232,7 @@ def sync_frames(
     sequence: str | None = SyncOptions.sequence,
     units: Units | None = SyncOptions.units,
     skip_bad_images: bool = SyncOptions.skip_bad_images,
+    robot: int | None = SyncOptions.robot,
     onboard_camera: OnboardCamera | PathLike | None = None,
     overwrite: bool = False,
     progress: ProgressFn | None = None,
@@ -221,7 +245,8 @@ def sync_frames(
         poses: a poses DataFrame (e.g. from :func:`~labeltools.tracking.track_video`) or
             the path of a poses Parquet file.
         out: the dataset directory to write (must not exist unless ``overwrite``).
-        offset_ms, max_gap_ms, sequence, units, skip_bad_images: see :class:`SyncOptions`.
+        offset_ms, max_gap_ms, sequence, units, skip_bad_images, robot: see
+            :class:`SyncOptions`.
         times: per-frame stamps CSV when ``frames_src`` is a video.
         onboard_camera: the onboard camera (intrinsics and mount on the robot) for the
             card, or the path of a camera file (:func:`~labeltools.camera.read_onboard_camera`).
@@ -233,7 +258,8 @@ def sync_frames(
 
     Raises:
         InputError: unreadable inputs (a corrupt image unless ``skip_bad_images``), no
-            tracked pose, duplicate pose times, no frame could be labelled, unknown units.
+            tracked pose, duplicate pose times, no frame could be labelled, unknown units;
+            poses of several robots without ``robot``, or without that robot.
         ParameterError: ``offset_ms`` or ``max_gap_ms`` not finite or out of range.
     """
     opts = SyncOptions(
@@ -242,6 +268,7 @@ def sync_frames(
         sequence=sequence,
         units=units,
         skip_bad_images=skip_bad_images,
+        robot=robot,
     )
     job = prepare_sync(frames_src, poses, times=times, opts=opts, onboard_camera=onboard_camera)
     report = _write_dataset(out, job, overwrite=overwrite, progress=progress)
@@ -310,7 +337,8 @@ def prepare_sync(
         report=report,
         seq=opts.sequence or _default_sequence(src.frames),
         quality=quality,
-        columns={c: QUALITY_COLUMNS[c] for c in quality},
+        columns={c: QUALITY_COLUMNS[c] for c in quality}
+        | ({} if opts.robot is None else {"robot": ROBOT_COLUMN}),
         camera=camera,
         opts=opts,
     )
@@ -381,6 +409,7 @@ def _read_inputs(
     missing = [c for c in ("timestamp_ns", "x", "y", "yaw") if c not in pdf.columns]
     if missing:
         raise InputError(f"{poses_name} lacks column(s) {', '.join(missing)}")
+    pdf = one_robot(pdf, poses_name, opts.robot)
     return _Inputs(frames, pdf, poses_name, u, times, inputs, sources)
 
 
@@ -515,6 +544,7 @@ def _card(
             "offset_ms": opts.offset_ms,
             "max_gap_ms": opts.max_gap_ms,
             "sequence": seq,
+            **({} if opts.robot is None else {"robot": opts.robot}),
         },
         inputs=src.fingerprints,
         summary=report.to_json(),
@@ -526,6 +556,16 @@ def _card(
     track = src.poses.attrs.get("track")
     if isinstance(track, dict):
         extra["tracking"] = {k: track[k] for k in _TRACKING_KEYS if k in track}
+        own = [
+            r
+            for r in track.get("robots") or []
+            if isinstance(r, Mapping) and r.get("id") == opts.robot
+        ]
+        if own:
+            # Several robots: the card counts the labelled robot's poses.
+            keys = ("n_tracked", "n_interpolated", "n_lost", "median_reproj_err_px")
+            extra["tracking"].update({k: own[0][k] for k in keys if k in own[0]})
+            extra["tracking"]["robot"] = opts.robot
     return Card(name=seq, units=src.units, provenance=(step,), columns=columns, extra=extra)
 
 
@@ -577,6 +617,7 @@ def write_frames(
             "pose_source": "aruco",
             "pose_dt_ns": labels.dt_ns.astype(np.int64),
             **job.quality,
+            **({} if job.opts.robot is None else {"robot": np.int64(job.opts.robot)}),
         }
     )
 

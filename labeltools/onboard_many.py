@@ -120,8 +120,8 @@ def sync_many(
     Args:
         sessions: one per sequence (see :func:`sessions_of`).
         out: the dataset directory to create.
-        options: ``max_gap_ms``, ``units``, ``skip_bad_images`` for every session (their
-            ``offset_ms`` and ``sequence`` come from the sessions).
+        options: ``max_gap_ms``, ``units``, ``skip_bad_images``, ``robot`` for every
+            session (their ``offset_ms`` and ``sequence`` come from the sessions).
         onboard_camera: the onboard camera for the card (the same for every session).
         batch: where the sessions run, ``keep_going``, ``resume``, the layout.
         overwrite: replace an ``out`` that an earlier run wrote.
@@ -150,7 +150,7 @@ def sync_many(
                 fn=_sync_part,
                 args=(s, opts, progress if in_process else None),
                 inputs=tuple(p for p in (s.frames, s.poses, s.times) if p is not None),
-                parameters=dataclasses.asdict(opts) | {"session": repr(s)},
+                parameters=_job_parameters(opts) | {"session": repr(s)},
                 owns=part_paths(s.sequence),
             )
         )
@@ -174,6 +174,14 @@ def sync_many(
 
         DatasetWriter(root).finish_parts(card, parts, layout=batch.layout)
     return report
+
+
+def _job_parameters(opts: SyncOptions) -> dict[str, Any]:
+    """The options as a job's key; ``robot`` only when given (keys of old runs hold)."""
+    d = dataclasses.asdict(opts)
+    if d["robot"] is None:
+        del d["robot"]
+    return d
 
 
 def _sync_part(
@@ -240,6 +248,7 @@ def _card(
         parameters={
             "max_gap_ms": options.max_gap_ms,
             "skip_bad_images": options.skip_bad_images,
+            **({} if options.robot is None else {"robot": options.robot}),
             **batch.parameters(),
         },
         inputs=fingerprints,

@@ -296,15 +296,22 @@ def tracking_line(t: Mapping[str, Any]) -> str | None:
     n, tracked = _int(t, "n_frames"), _int(t, "n_tracked")
     if n is None or tracked is None:
         return None
-    share = f" ({tracked / n:.1%})" if n else ""
-    text = f"{tracked:,} of {n:,} overhead frames tracked{share}"
+    robots = [r for r in t.get("robots") or () if isinstance(r, Mapping)]
+    if robots:  # several robots: the run's counts are summed over them (poses rows)
+        text = f"{n:,} overhead frames, {len(robots)} robots"
+    else:
+        share = f" ({tracked / n:.1%})" if n else ""
+        text = f"{tracked:,} of {n:,} overhead frames tracked{share}"
     src = t.get("source")
     if isinstance(src, str) and src:
         text += " in " + value_text(src.replace("\\", "/").rsplit("/", 1)[-1])
-    counts = [(_int(t, "n_interpolated"), "interpolated"), (_int(t, "n_lost"), "lost")]
-    known = [f"{c:,} {what}" for c, what in counts if c is not None]
-    if known:
-        text += ", " + ", ".join(known)
+    if robots:
+        text += ": " + ", ".join(_robot_counts(r, n) for r in robots)
+    else:
+        counts = [(_int(t, "n_interpolated"), "interpolated"), (_int(t, "n_lost"), "lost")]
+        known = [f"{c:,} {what}" for c, what in counts if c is not None]
+        if known:
+            text += ", " + ", ".join(known)
     err = _float(t, "median_reproj_err_px")
     if err is not None:
         text += f"; marker reprojection median {err:.2f} px"
@@ -323,6 +330,18 @@ def tracking_line(t: Mapping[str, Any]) -> str | None:
     if t.get("naive_floor") is True:
         text += "; NAIVE floor homography"
     return text
+
+
+def _robot_counts(r: Mapping[str, Any], n: int) -> str:
+    """``robot 7 tracked in 35 (97.2%, 1 lost)``: one robot of a multi-robot report."""
+    tracked, lost = _int(r, "n_tracked"), _int(r, "n_lost")
+    text = f"robot {r.get('id', '?')}"
+    if tracked is None:
+        return text
+    notes = [f"{tracked / n:.1%}"] if n else []
+    if lost:
+        notes.append(f"{lost:,} lost")
+    return text + f" tracked in {tracked:,}" + (f" ({', '.join(notes)})" if notes else "")
 
 
 _KINDS: dict[str, _Render] = {

@@ -67,6 +67,13 @@ _DEFAULT = SyncOptions()
     help="Leave out images that are empty, truncated or corrupt (counted in the summary) "
     "instead of refusing them.",
 )
+@click.option(
+    "--robot",
+    type=click.IntRange(min=0),
+    help="Marker id of the robot the onboard camera rode on: picks its poses from a poses "
+    "table of several robots (an arena with [[robot]] tables; required there), and adds a "
+    "robot column to the frames.",
+)
 @onboard_camera_option
 @manifest_option
 @batch_options

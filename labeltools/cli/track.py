@@ -38,7 +38,8 @@ _DEFAULT = TrackConfig()
 @click.option(
     "--arena",
     type=click.Path(exists=True, dir_okay=False),
-    help="Arena TOML: dictionary, units, anchors, robot marker (see docs/tracking.md); "
+    help="Arena TOML: dictionary, units, anchors, robot marker ([robot], or [[robot]] tables "
+    "for several robots: the poses then get a robot column; see docs/tracking.md); "
     "required unless every --manifest row gives its arena.",
 )
 @click.option(

@@ -1,6 +1,14 @@
-"""The report's trajectories: all sequences in one frame, then one figure per sequence."""
+"""The report's trajectories: all sequences in one frame, then one figure per sequence.
+
+Frames with a ``robot`` column (``sync --robot`` from an arena of several robots) also get
+one frame of every robot's trajectory, a colour and a legend entry per robot (named from
+the card's arena), and each sequence's title names its robot(s).
+"""
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +39,9 @@ def section_trajectory(ds: Dataset, ctx: Context) -> Section:
     )
     if len(names) > 1:
         sec.figures.append(_all_sequences(ctx, xy, seq, names, arena_note))
+    robot, robot_names = robot_codes(f, ds.card.extra)
+    if robot is not None:
+        sec.figures.append(_all_robots(ctx, xy, robot, robot_names, arena_note))
     t = times_ns(f)
     rel_t, t_label = relative_time_s(f, seq)
     order = np.arange(len(f))
@@ -52,7 +63,10 @@ def section_trajectory(ds: Dataset, ctx: Context) -> Section:
         ground_axes(ax, ctx, pts)
         fig.colorbar(sc, ax=ax, label=t_label, shrink=0.8)
         span = f", {rel_t[rows].max():.1f} s" if t is not None else ""
-        ax.set_title(f"Sequence {name}: {len(rows):,} frames{span}")
+        who = ""
+        if robot is not None:
+            who = " (" + ", ".join(robot_names[c] for c in np.unique(robot[rows]) if c >= 0) + ")"
+        ax.set_title(f"Sequence {name}{who}: {len(rows):,} frames{span}")
         fname = f"trajectory_{k:02d}_{slug(name)}.png"
         sec.figures.append(
             Fig(
@@ -99,4 +113,46 @@ def _all_sequences(
         ctx.save(fig, "trajectories_all.png"),
         "All sequences",
         "Every sequence in one frame, coloured by sequence." + ctx.shown(idx, len(xy)) + arena_note,
+    )
+
+
+def robot_codes(frames: Any, extra: Mapping[str, Any]) -> tuple[IntArray | None, list[str]]:
+    """Per frame, the index of its robot (-1 where unknown), and each robot's label
+    (``robot 7 (scout)``, named from the card's arena); None without a ``robot`` column."""
+    if "robot" not in frames.columns or not frames["robot"].notna().any():
+        return None, []
+    col = frames["robot"]
+    ids = sorted({int(v) for v in col.dropna().unique()})
+    named: dict[int, str] = {}
+    arena = extra.get("arena")
+    if isinstance(arena, Mapping):
+        for r in arena.get("robots") or [arena.get("robot")]:
+            if isinstance(r, Mapping) and isinstance(r.get("id"), int) and r.get("name"):
+                named[int(r["id"])] = str(r["name"])
+    labels = [f"robot {i}" + (f" ({named[i]})" if i in named else "") for i in ids]
+    known = col.notna().to_numpy()
+    codes = np.full(len(col), -1, dtype=np.int64)
+    codes[known] = np.searchsorted(np.asarray(ids), col[known].to_numpy(dtype=np.int64))
+    return codes, labels
+
+
+def _all_robots(
+    ctx: Context, xy: FloatArray, robot: IntArray, names: list[str], arena_note: str
+) -> Fig:
+    """Every robot's frames in one frame: a colour and a legend entry per robot."""
+    fig = ctx.ground_figure()
+    ax = fig.add_subplot()
+    colours = palette(len(names))
+    idx = ctx.subsample(len(xy))
+    for k, name in enumerate(names):
+        m = robot[idx] == k
+        ax.scatter(xy[idx[m], 0], xy[idx[m], 1], s=2, color=colours[k], label=name, rasterized=True)
+    ground_axes(ax, ctx, xy)
+    ax.set_title(f"{len(names)} robot{'s' if len(names) != 1 else ''} ({len(xy):,} frames)")
+    ax.legend(markerscale=4, fontsize=7, loc="best")
+    return Fig(
+        ctx.save(fig, "trajectories_robots.png"),
+        "Trajectories by robot",
+        "Every frame coloured by the robot whose overhead poses label it (the frames' robot "
+        "column)." + ctx.shown(idx, len(xy)) + arena_note,
     )

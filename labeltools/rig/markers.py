@@ -1,6 +1,6 @@
 """Print-ready sheets of an arena's markers: exact-size PDF and SVG pages.
 
-Every anchor and the robot marker of an arena file is drawn at its physical size (the
+Every anchor and every robot's marker of an arena file is drawn at its physical size (the
 arena's ``size`` is the side of the black square, as the tracker assumes) with a white
 quiet zone, cut marks at the quiet zone's corners and a label below (role, id, side,
 dictionary). Each page carries a 100 mm ruler to check that the printer did not scale it.
@@ -106,7 +106,7 @@ class SheetMarker:
 
 
 def sheet_markers(arena: ArenaSpec) -> tuple[SheetMarker, ...]:
-    """The arena's anchors (in file order) then its robot marker, sides in millimetres."""
+    """The arena's anchors (in file order) then its robots' markers, sides in millimetres."""
     import cv2
     import numpy as np
 
@@ -121,7 +121,7 @@ def sheet_markers(arena: ArenaSpec) -> tuple[SheetMarker, ...]:
         return SheetMarker(role, marker_id, size * per_mm, arena.dictionary, bits)
 
     anchors = [one("anchor", a.id, a.size) for a in arena.anchors]
-    return (*anchors, one("robot", arena.robot.id, arena.robot.size))
+    return (*anchors, *(one("robot", r.id, r.size) for r in arena.robots))
 
 
 # ----------------------------------------------------------------------------- layout
@@ -575,7 +575,8 @@ class MarkerSheetsReport:
         svg_text = svgs[0] if len(svgs) == 1 else f"{svgs[0]} .. {svgs[-1]}"
         return (
             f"Wrote {len(placed)} marker{'s' if len(placed) != 1 else ''} ({anchors} "
-            f"anchor{'s' if anchors != 1 else ''}, {robots} robot) on {pages} "
+            f"anchor{'s' if anchors != 1 else ''}, {robots} robot{'s' if robots != 1 else ''}) on "
+            f"{pages} "
             f"page{'s' if pages != 1 else ''} ({_PAGE_TITLES[self.layout.page]}) to {self.path}: "
             f"markers.pdf, {svg_text} (one SVG per page). Print at 100 % (actual size) and "
             "check the 100 mm ruler before cutting."

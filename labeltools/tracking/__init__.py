@@ -1,5 +1,6 @@
 """Overhead ArUco tracking: ``track`` (the loop), ``config`` (options, report), ``frames``
-(videos, images, times), ``homography``, ``aruco``, ``kernels``, ``poses`` (files), ``evaluation``.
+(videos, images, times), ``homography``, ``aruco``, ``kernels``, ``robots`` (per-robot poses),
+``poses`` (files), ``evaluation``.
 
 Anchors fix the camera; the robot's marker is mapped through the homography of its own
 plane (not the floor's). OpenCV is imported only when a function is used, so importing
@@ -13,7 +14,7 @@ from typing import TYPE_CHECKING
 from labeltools._lazy import LazyExports
 
 if TYPE_CHECKING:
-    from labeltools.tracking.config import TrackConfig, TrackReport
+    from labeltools.tracking.config import RobotTrack, TrackConfig, TrackReport
     from labeltools.tracking.evaluation import evaluate
     from labeltools.tracking.frames import read_times_csv
     from labeltools.tracking.poses import write_poses
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
 
 #: Public name -> the module that defines it.
 _HOMES = {
+    "RobotTrack": "config",
     "TrackConfig": "config",
     "TrackReport": "config",
     "evaluate": "evaluation",
@@ -30,6 +32,7 @@ _HOMES = {
 }
 
 __all__ = [
+    "RobotTrack",
     "TrackConfig",
     "TrackReport",
     "evaluate",

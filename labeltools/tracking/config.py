@@ -10,7 +10,7 @@ from typing import Any
 from labeltools.errors import ParameterError
 from labeltools.tracking.frames import MAX_MS
 
-__all__ = ["TrackConfig", "TrackReport"]
+__all__ = ["RobotTrack", "TrackConfig", "TrackReport"]
 
 #: Default of ``calib_max_frames``, raised to ``calib_frames`` when that is longer.
 _CALIB_MAX_FRAMES = 600
@@ -100,6 +100,46 @@ class TrackConfig:
 
 
 @dataclass(frozen=True)
+class RobotTrack:
+    """One robot's share of a tracking run of several robots (:attr:`TrackReport.robots`)."""
+
+    id: int
+    name: str | None
+    n_tracked: int
+    n_interpolated: int
+    n_lost: int
+    n_not_detected: int
+    rejected: Mapping[str, int]
+    median_reproj_err_px: float
+    marker_height: float
+    """Height of the plane its marker was mapped through."""
+    marker_height_measured: float = math.nan
+    marker_height_resolution: float = math.nan
+
+    @property
+    def label(self) -> str:
+        return f"robot {self.id}" + (f" ({self.name})" if self.name else "")
+
+    def summary(self, n_frames: int) -> str:
+        """One line: its counts, reprojection error and measured marker height."""
+        rej = ", ".join(f"{n} {k}" for k, n in sorted(self.rejected.items()) if n) or "none"
+        share = 100 * self.n_tracked / n_frames if n_frames else 0.0
+        line = (
+            f"{self.label.capitalize()}: {self.n_tracked} tracked ({share:.1f} %), "
+            f"{self.n_interpolated} interpolated, {self.n_lost} lost (not detected in "
+            f"{self.n_not_detected}; rejected: {rej}); median marker reprojection error "
+            f"{self.median_reproj_err_px:.2f} px"
+        )
+        if math.isfinite(self.marker_height_measured):
+            line += (
+                f"; marker height from its apparent size {self.marker_height_measured:.1f} "
+                f"(resolves {self.marker_height_resolution:.1f}), mapped at "
+                f"{self.marker_height:g}"
+            )
+        return line + "."
+
+
+@dataclass(frozen=True)
 class TrackReport:
     """What :func:`~labeltools.tracking.track_video` did: counts, the camera, what was
     rejected and why (a :class:`~labeltools._typing.StepReport`)."""
@@ -150,11 +190,20 @@ class TrackReport:
     """Frames from which the camera was fitted again, after it moved."""
     refinement: Mapping[str, Any] = field(default_factory=dict)
     """The joint refinement of the camera over anchors and robot detections (a check, or
-    used with ``refine_camera``)."""
+    used with ``refine_camera``; over the first robot's detections)."""
+    robots: tuple[RobotTrack, ...] = ()
+    """Per robot, with several robots (empty with one). The run's counts (``n_tracked``,
+    ``n_lost``, ``rejected``, ...) are then summed over the robots (poses rows), the
+    marker-height fields are the first robot's, and ``n_frames`` counts video frames."""
+
+    @property
+    def n_rows(self) -> int:
+        """Rows of the poses table: frames times robots."""
+        return self.n_frames * max(1, len(self.robots))
 
     @property
     def tracked_fraction(self) -> float:
-        return self.n_tracked / self.n_frames if self.n_frames else 0.0
+        return self.n_tracked / self.n_rows if self.n_rows else 0.0
 
     def to_json(self) -> dict[str, Any]:
         """The report as JSON (stored in the poses file's metadata, copied into cards)."""
@@ -162,6 +211,8 @@ class TrackReport:
 
         d = asdict(self)
         d["rejected"] = dict(self.rejected)
+        if not self.robots:
+            del d["robots"]  # one robot: the report of old, key for key
         d["tracked_fraction"] = self.tracked_fraction
         out: dict[str, Any] = jsonable(d)
         return out
@@ -177,10 +228,17 @@ class TrackReport:
             focal = f"focal {self.focal_px:.1f} px (camera file)"
         tilt = f", tilt {self.tilt_deg:.1f} deg" if math.isfinite(self.tilt_deg) else ""
         fps = self.n_frames / self.elapsed_s if self.elapsed_s > 0 else math.nan
-        lines = [
+        counts = (
             f"{self.n_frames} frames from {self.source}: {self.n_tracked} tracked "
             f"({100 * self.tracked_fraction:.1f} %), {self.n_interpolated} interpolated, "
-            f"{self.n_lost} lost (robot not detected in {self.n_not_detected}; rejected: {rej}).",
+            f"{self.n_lost} lost (robot not detected in {self.n_not_detected}; rejected: {rej})."
+        )
+        if self.robots:
+            counts = f"{self.n_frames} frames from {self.source}, {len(self.robots)} robots:\n" + (
+                "\n".join(r.summary(self.n_frames) for r in self.robots)
+            )
+        lines = [
+            counts,
             f"Camera: {focal}{tilt}, anchors {list(self.anchors_used)} "
             f"fitted over {self.calib_frames} frames with RMS reprojection error "
             f"{self.camera_reproj_err_px:.2f} px"
@@ -203,7 +261,7 @@ class TrackReport:
                 f"Anchor corners scatter {self.corner_noise_px:.3f} px a frame; the anchor fit "
                 f"would warn beyond {self.fit_warn_px:.2f} px."
             )
-        if math.isfinite(self.marker_height_measured):
+        if math.isfinite(self.marker_height_measured) and not self.robots:
             used = (
                 "used (estimate_height=True)"
                 if self.height_estimated

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from labeltools._typing import FloatArray
+from labeltools.errors import ParameterError
 from labeltools.geometry import angle_diff
 
 if TYPE_CHECKING:
@@ -26,13 +27,23 @@ def evaluate(
     a synced dataset against ``onboard_truth.parquet``:
     ``evaluate(ds.frames, onboard_truth, on=("timestamp_ns", "onboard_timestamp_ns"))``.
     Errors are over ``tracked`` rows (all finite rows when there is no ``status``
-    column); interpolated rows are reported separately.
+    column); interpolated rows are reported separately. Poses of several robots (a
+    ``robot`` column) are evaluated one robot at a time.
+
+    Raises:
+        ParameterError: poses of several robots against a truth without a ``robot`` column.
 
     Returns:
         A dict with ``n_frames, n_tracked, tracked_pct, pos_err_median, pos_err_p95,
         pos_err_max, yaw_err_median_deg, yaw_err_p95_deg, interp_pos_err_median`` (positions
         in the poses' units).
     """
+    if "robot" in poses.columns and "robot" not in truth.columns and poses["robot"].nunique() > 1:
+        ids = sorted(int(i) for i in poses["robot"].unique())
+        raise ParameterError(
+            f"poses of {len(ids)} robots ({ids}) against one truth: evaluate one robot's "
+            f"poses, e.g. poses[poses.robot == {ids[0]}]"
+        )
     if on is None:
         both = "frame_index" in poses.columns and "frame_index" in truth.columns
         on = "frame_index" if both else "timestamp_ns"

@@ -575,7 +575,8 @@ def fit_plane_map(
     Raises:
         TrackingError: fewer than 2 anchors, degenerate corners, no focal length.
     """
-    floor_only = arena.robot.height == 0.0 and not need_camera
+    # Every robot marker on the floor: the floor homography maps them all.
+    floor_only = all(r.height == 0.0 for r in arena.robots) and not need_camera
     if camera is None and (floor_only or naive_floor):
         ids = _usable_ids(medians, arena, source)
         world = np.concatenate([_anchor_corners(arena, i)[:, :2] for i in ids])

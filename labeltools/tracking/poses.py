@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from labeltools._typing import PathLike
-from labeltools.arena import ArenaSpec
+from labeltools.arena import ArenaSpec, RobotSpec
 from labeltools.errors import InputError
 
 if TYPE_CHECKING:
@@ -58,11 +58,12 @@ def arena_json(arena: ArenaSpec) -> dict[str, Any]:
     """The arena as a JSON-serialisable dict (stored with the poses, copied into cards).
 
     Keys: ``dictionary``, ``units``, ``anchors`` (``id, x, y, size, yaw_deg`` each),
-    ``robot`` (``id, size, height, yaw_offset_deg, offset_x, offset_y``), ``width`` and
+    ``robot`` (``id, size, height, yaw_offset_deg, offset_x, offset_y``, and ``name`` when
+    it has one; the first robot), ``robots`` (every robot, the same keys) when there are
+    several, ``width`` and
     ``height`` when the arena file declares its ``[extent]``, and ``file`` when known.
     Angles are degrees, as in the arena file; lengths are in ``units``.
     """
-    r = arena.robot
     d: dict[str, Any] = {
         "dictionary": arena.dictionary,
         "units": arena.units,
@@ -70,15 +71,10 @@ def arena_json(arena: ArenaSpec) -> dict[str, Any]:
             {"id": a.id, "x": a.x, "y": a.y, "size": a.size, "yaw_deg": math.degrees(a.yaw)}
             for a in arena.anchors
         ],
-        "robot": {
-            "id": r.id,
-            "size": r.size,
-            "height": r.height,
-            "yaw_offset_deg": math.degrees(r.yaw_offset),
-            "offset_x": r.offset_x,
-            "offset_y": r.offset_y,
-        },
+        "robot": _robot_json(arena.robot),
     }
+    if arena.multi_robot:
+        d["robots"] = [_robot_json(r) for r in arena.robots]
     if arena.width is not None and arena.height is not None:
         d["width"] = arena.width
         d["height"] = arena.height
@@ -86,6 +82,20 @@ def arena_json(arena: ArenaSpec) -> dict[str, Any]:
         d["file"] = arena.source
     out: dict[str, Any] = jsonable(d)
     return out
+
+
+def _robot_json(r: RobotSpec) -> dict[str, Any]:
+    d: dict[str, Any] = {
+        "id": r.id,
+        "size": r.size,
+        "height": r.height,
+        "yaw_offset_deg": math.degrees(r.yaw_offset),
+        "offset_x": r.offset_x,
+        "offset_y": r.offset_y,
+    }
+    if r.name is not None:
+        d["name"] = r.name
+    return d
 
 
 def write_poses(

@@ -256,6 +256,8 @@ class SelfCheck:
     refit_errors: tuple[str, ...] = ()
     anchor_moves: Mapping[int, tuple[int, float]] = field(default_factory=dict)
     refinement: Refinement | None = None
+    label: str = ""
+    """Which robot ``arena.robot`` is, with several (``robot 8``): starts its messages."""
 
     def warnings(self, size_ratio: FloatArray, rejected: Mapping[str, int]) -> list[str]:
         """The warnings, from the kept detections' size ratios (mapped / declared side).
@@ -263,16 +265,9 @@ class SelfCheck:
         Raises:
             TrackingError: every detection of the robot marker was rejected.
         """
-        cfg, arena = self.cfg, self.arena
-        if not len(size_ratio):
-            raise TrackingError(
-                f"every detection of the robot marker in {self.source} was rejected "
-                f"({dict(rejected)}); check [robot] size and height in the arena file, or "
-                f"relax max_speed_m_s={cfg.max_speed_m_s:g} or max_yaw_rate_deg_s="
-                f"{cfg.max_yaw_rate_deg_s:g}"
-            )
+        arena = self.arena
+        size = self.size_warning(size_ratio, rejected)
         fit = self._fit()
-        size = self._size(size_ratio)
         if size and fit:
             size += " (or it follows from the poor camera fit below)"
         out = [w for w in (size, fit) if w]
@@ -289,6 +284,25 @@ class SelfCheck:
         if refine:
             out.append(refine)
         return out
+
+    def size_warning(self, size_ratio: FloatArray, rejected: Mapping[str, int]) -> str | None:
+        """The robot marker's own check: its mapped size against the declared size and
+        height (``arena.robot``'s).
+
+        Raises:
+            TrackingError: every detection of the robot marker was rejected.
+        """
+        cfg = self.cfg
+        who = f"{self.label}: " if self.label else ""
+        if not len(size_ratio):
+            raise TrackingError(
+                f"{who}every detection of the robot marker in {self.source} was rejected "
+                f"({dict(rejected)}); check [robot] size and height in the arena file, or "
+                f"relax max_speed_m_s={cfg.max_speed_m_s:g} or max_yaw_rate_deg_s="
+                f"{cfg.max_yaw_rate_deg_s:g}"
+            )
+        size = self._size(size_ratio)
+        return f"{who}{size}" if size else None
 
     def _refinement(self) -> str | None:
         r = self.refinement

@@ -25,7 +25,12 @@
    marked ``interpolated``; everything else is ``lost`` with a NaN pose.
 
 Steps 1 and 2 are the :class:`_Tracker`, one :meth:`~_Tracker.step` per frame; steps 3
-and 4 are functions of the arrays it recorded.
+and 4 are functions of the arrays it recorded (:mod:`labeltools.tracking.robots`).
+
+An arena of several robots (``[[robot]]`` tables) has every robot's marker searched in
+step 2 (each near its own prediction; the full-frame search when any is missing) and
+steps 3 and 4 run per robot, each through the plane of its own height with its own gates
+and gaps; the poses table then has a ``robot`` column and one row per robot per frame.
 Before step 3 the run checks itself (:mod:`labeltools.tracking.selfcheck`): the marker
 height its apparent size gives, and a joint refinement of the camera over anchors and
 robot (:mod:`labeltools.tracking.refine`); ``estimate_height`` and ``refine_camera`` use
@@ -50,19 +55,26 @@ from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, UInt8A
 from labeltools.arena import (
     ArenaSpec,
     CameraSpec,
-    RobotSpec,
     load_arena,
     load_camera,
-    marker_corners,
 )
 from labeltools.errors import InputError, TrackingError
 from labeltools.tracking.aruco import ArucoDetector, Detection, marker_side_px, roi_around
 from labeltools.tracking.config import TrackConfig, TrackReport
 from labeltools.tracking.frames import iter_frames, read_times_csv
 from labeltools.tracking.homography import PlaneMap, fit_plane_map
-from labeltools.tracking.kernels import fill_gaps, gate_motion, marker_pose
 from labeltools.tracking.poses import arena_json
-from labeltools.tracking.segments import choose_cameras, in_segment, plane_height
+from labeltools.tracking.refine import Refinement
+from labeltools.tracking.robots import (
+    Measured,
+    RobotRun,
+    multi_poses_table,
+    robot_segments,
+    robot_track,
+    run_robot,
+    summed_rejections,
+)
+from labeltools.tracking.segments import Segments, choose_cameras, plane_height
 from labeltools.tracking.selfcheck import (
     FitNoise,
     MotionMonitor,
@@ -90,8 +102,9 @@ class _Buffers:
     """Per-frame records in compact typed arrays: 74 bytes a frame, never an image."""
 
     ts: array.array[int] = field(default_factory=lambda: array.array("q"))
-    corners: array.array[float] = field(default_factory=lambda: array.array("d"))
-    """8 values per frame (robot corners), NaN where the robot was not found."""
+    corners: list[array.array[float]] = field(default_factory=list)
+    """Per robot (the arena's order), 8 values per frame (its marker's corners), NaN where
+    it was not found."""
     n_anchors: array.array[int] = field(default_factory=lambda: array.array("h"))
 
 
@@ -246,11 +259,12 @@ class _Tracker:
             arena.dictionary, arena.known_ids(), edge_refine=cfg.edge_refine
         )
         self.anchor_ids = {a.id for a in arena.anchors}
-        self.robot_id = arena.robot.id
-        self.buf = _Buffers()
+        self.robot_ids = [r.id for r in arena.robots]
+        self.buf = _Buffers(corners=[array.array("d") for _ in arena.robots])
         self.calib = _Calibration(self.anchor_ids, cfg)
         self.anchors = _Anchors()
-        self.robot = _Robot()
+        self.robots = [_Robot() for _ in arena.robots]
+        """Each robot's own ROI state (last sighting, image velocity)."""
         self.geom: PlaneMap | None = None
         self.segments: list[tuple[int, PlaneMap | None]] = [(0, None)]
         """(first frame, camera fit) from the start and after every camera move; None
@@ -275,8 +289,8 @@ class _Tracker:
         if self.image_size is None:
             self.image_size = (int(frame.shape[1]), int(frame.shape[0]))
         self.buf.ts.append(ts)
-        predicted = self.robot.predicted(i)
-        found: Detection | None = None
+        predicted = [r.predicted(i) for r in self.robots]
+        found: list[Detection | None] = [None] * len(self.robots)
         here: dict[int, Detection] = {}
         # Anchors are static: look for each where it was (or where the camera puts it).
         if self.cfg.roi:
@@ -286,7 +300,7 @@ class _Tracker:
             sample = self.geom is None and self.calib.sampling
             detector = self.detector if self.checker is None else self.checker
             here = self.anchors.find(frame, detector, refine=None if sample else False)
-            found = self._robot_near(frame, i, predicted)
+            found = [self._robot_near(frame, i, k, p) for k, p in enumerate(predicted)]
         if self._needs_full_search(found):
             found = self._full_search(frame, here, found, predicted)
         else:
@@ -298,47 +312,51 @@ class _Tracker:
             if moved is not None:
                 self._camera_moved(moved)
         self.buf.n_anchors.append(len(here))
-        self.buf.corners.extend(_NO_CORNERS if found is None else found.corners.ravel().tolist())
-        self.robot.update(found, i)
+        for k, f in enumerate(found):
+            self.buf.corners[k].extend(_NO_CORNERS if f is None else f.corners.ravel().tolist())
+            self.robots[k].update(f, i)
 
     def _robot_near(
-        self, frame: UInt8Array, i: int, predicted: FloatArray | None
+        self, frame: UInt8Array, i: int, k: int, predicted: FloatArray | None
     ) -> Detection | None:
-        """The robot marker in the ROI around its prediction, if it is there."""
-        half = self.robot.roi_half(i, self.cfg.roi_margin)
+        """Robot ``k``'s marker in the ROI around its prediction, if it is there."""
+        half = self.robots[k].roi_half(i, self.cfg.roi_margin)
         if predicted is None or half is None:
             return None
         roi = roi_around(predicted, half, frame.shape)
         dets = self.detector.detect(frame, roi)
-        found = _pick([d for d in dets if d.id == self.robot_id], predicted)
+        found = _pick([d for d in dets if d.id == self.robot_ids[k]], predicted)
         if found is not None:
             self.n_roi += 1
         return found
 
-    def _needs_full_search(self, found: Detection | None) -> bool:
+    def _needs_full_search(self, found: list[Detection | None]) -> bool:
         unseen_anchor = self.geom is None and len(self.anchors.px) < len(self.anchor_ids)
         return (
-            found is None or (unseen_anchor and self.since_full >= _FULL_EVERY) or not self.cfg.roi
+            any(f is None for f in found)
+            or (unseen_anchor and self.since_full >= _FULL_EVERY)
+            or not self.cfg.roi
         )
 
     def _full_search(
         self,
         frame: UInt8Array,
         here: dict[int, Detection],
-        found: Detection | None,
-        predicted: FloatArray | None,
-    ) -> Detection | None:
-        """Search the whole frame: anchors not found yet go into ``here``; the robot marker
-        (when ``found`` is None) is returned."""
+        found: list[Detection | None],
+        predicted: list[FloatArray | None],
+    ) -> list[Detection | None]:
+        """Search the whole frame: anchors not found yet go into ``here``; each robot's
+        marker is returned (searched for where ``found`` has None)."""
         dets = self.detector.detect(frame)
         self.n_full += 1
         self.since_full = 0
         for d in dets:
             if d.id in self.anchor_ids and d.id not in here:
                 here[d.id] = d
-        if found is None:
-            found = _pick([d for d in dets if d.id == self.robot_id], predicted)
-        return found
+        return [
+            _pick([d for d in dets if d.id == rid], p) if f is None else f
+            for rid, f, p in zip(self.robot_ids, found, predicted, strict=True)
+        ]
 
     def _calibrate(self, here: Mapping[int, Detection]) -> None:
         cal = self.calib
@@ -467,72 +485,6 @@ def _track_frames(
 # ----------------------------------------------------------------------------- poses
 
 
-@dataclass(frozen=True)
-class _Measured:
-    """Per-frame robot measurements from the mapped corners (NaN where not detected)."""
-
-    x: FloatArray
-    y: FloatArray
-    yaw: FloatArray
-    reproj: FloatArray
-    """Robot-marker reprojection error (px)."""
-    mpx: FloatArray
-    """Robot-marker side in the image (px)."""
-    size_ratio: FloatArray
-    """Mapped marker side / the arena's."""
-
-
-def _measure(corners: FloatArray, have: BoolArray, geom: PlaneMap, robot: RobotSpec) -> _Measured:
-    """Step 3: the robot corners (n, 4, 2) mapped to the marker plane, where ``have``."""
-    n = len(corners)
-    wc = geom.to_plane(corners[have].reshape(-1, 2)).reshape(-1, 4, 2)
-    px_, py_, yaw_, myaw, side = marker_pose(
-        wc, yaw_offset=robot.yaw_offset, offset_x=robot.offset_x, offset_y=robot.offset_y
-    )
-    # Reprojection error: the ideal square of the declared size where we put the marker.
-    centres = wc.mean(axis=1)
-    ideal = np.stack(
-        [
-            marker_corners(float(cx), float(cy), robot.size, float(a))[:, :2]
-            for (cx, cy), a in zip(centres, myaw, strict=True)
-        ]
-    )
-    reproj_px = geom.to_image(ideal.reshape(-1, 2)).reshape(-1, 4, 2)
-    err = np.sqrt(np.mean(np.sum((reproj_px - corners[have]) ** 2, axis=2), axis=1))
-    m = _Measured(*(np.full(n, np.nan) for _ in range(6)))
-    m.x[have], m.y[have], m.yaw[have] = px_, py_, yaw_
-    m.reproj[have] = err
-    m.mpx[have] = [marker_side_px(c) for c in corners[have]]
-    m.size_ratio[have] = side / robot.size
-    return m
-
-
-def _gate(
-    ts: IntArray, m: _Measured, have: BoolArray, cfg: TrackConfig, units: str
-) -> tuple[BoolArray, dict[str, int]]:
-    """Step 4's gates: the kept detections, and the rejected ones counted by reason."""
-    size_bad = have & (np.abs(m.size_ratio - 1.0) > cfg.size_tol)
-    ok0 = have & ~size_bad
-    per_m = _UNIT_PER_M[units]
-    keep, speed_bad = gate_motion(
-        ts,
-        m.x,
-        m.y,
-        m.yaw,
-        ok0,
-        max_speed=cfg.max_speed_m_s * per_m,
-        max_yaw_rate=math.radians(cfg.max_yaw_rate_deg_s),
-        pos_tol=0.01 * per_m,
-    )
-    motion_bad = ok0 & ~keep
-    rejected = {
-        "size": int(size_bad.sum()),
-        "speed": int((motion_bad & speed_bad).sum()),
-        "yaw_rate": int((motion_bad & ~speed_bad).sum()),
-    }
-    return keep, rejected
-
-
 def _load_inputs(
     arena: ArenaSpec | PathLike, camera: CameraSpec | PathLike | None
 ) -> tuple[ArenaSpec, CameraSpec | None]:
@@ -569,12 +521,14 @@ def track_video(
         yaw, status, reproj_err_px, marker_px, n_anchors`` (NaN pose where lost; units
         of the arena, in ``poses.attrs["units"]``; the arena as
         :func:`~labeltools.tracking.poses.arena_json` in ``poses.attrs["arena"]``), and a
-        :class:`~labeltools.tracking.TrackReport`.
+        :class:`~labeltools.tracking.TrackReport`. With several robots in the arena: one
+        row per robot per frame (robots in the arena's order), with a ``robot`` column
+        after ``timestamp_ns`` (the marker id), and ``report.robots`` per robot.
 
     Raises:
         InputError: unreadable video, bad times.
         ConfigError: bad arena or camera file.
-        TrackingError: no anchors visible, robot never seen, degenerate view.
+        TrackingError: no anchors visible, a robot never seen, degenerate view.
     """
     cfg = config or TrackConfig()
     started = time.perf_counter()
@@ -598,56 +552,58 @@ def track_video(
     buf = tracker.buf
     n = len(buf.ts)
     ts = np.frombuffer(buf.ts, dtype=np.int64).copy()
-    corners = np.frombuffer(buf.corners, dtype=np.float64).reshape(n, 4, 2).copy()
-    have = cast(BoolArray, np.isfinite(corners).all(axis=(1, 2)))
-    if not have.any():
-        raise TrackingError(robot_not_found(arena_s, n, src, tracker.detector))
-    segments, height, refined = choose_cameras(
-        corners, have, segments, arena_s, tracker.medians, tracker.noise, cfg
-    )
+    runs, segments, refined = _robot_runs(tracker, ts, segments, cfg)
     geom = segments[0][1]
     assert geom is not None
-    m, mapped = _measure_segments(corners, have, segments, arena_s.robot)
-    keep, rejected = _gate(ts, m, mapped, cfg, arena_s.units)
-    if (have & ~mapped).any():
-        rejected["camera"] = int((have & ~mapped).sum())
-    xf, yf, yawf, filled = fill_gaps(
-        ts, m.x, m.y, m.yaw, keep, max_gap_ns=round(cfg.max_gap_ms * 1e6)
-    )
-    status = np.where(keep, "tracked", np.where(filled, "interpolated", "lost"))
-    m.reproj[~keep] = np.nan
-    m.mpx[~keep] = np.nan
+    multi = arena_s.multi_robot
     checked = SelfCheck(
-        arena=arena_s,
+        arena=arena_s.with_robot(arena_s.robot),
         camera_file=camera_s is not None,
         cfg=cfg,
         source=src,
         geom=geom,
         noise=tracker.noise,
-        height=height,
+        height=runs[0].height,
         unseen=tracker.unseen,
         image_size=size,
         moves=[(s, g is not None) for s, g in segments[1:]],
         refit_errors=tuple(tracker.refit_errors),
         anchor_moves=tracker.anchor_moves,
         refinement=refined.get(0),
+        label=arena_s.robot.label if multi else "",
     )
-    warnings = checked.warnings(m.size_ratio[keep], rejected)
-    df = _poses_table(ts, xf, yf, yawf, status, m, buf, arena_s)
+    r0 = runs[0]
+    warnings = checked.warnings(r0.m.size_ratio[r0.keep], r0.rejected)
+    for r in runs[1:]:
+        # The other robots' own check: their marker's size against its declared height.
+        own = dataclasses.replace(
+            checked, arena=arena_s.with_robot(r.robot), height=r.height, label=r.robot.label
+        )
+        w = own.size_warning(r.m.size_ratio[r.keep], r.rejected)
+        if w:
+            warnings.append(w)
+    n_anchors = np.frombuffer(buf.n_anchors, dtype=np.int16).astype(np.int64)
+    if multi:
+        df = multi_poses_table(ts, runs, n_anchors, arena_s)
+    else:
+        df = _poses_table(ts, r0.x, r0.y, r0.yaw, r0.status, r0.m, n_anchors, arena_s)
+    reproj = np.concatenate([r.m.reproj for r in runs])
+    n_tracked = sum(int(r.keep.sum()) for r in runs)
+    n_filled = sum(int(r.filled.sum()) for r in runs)
     report = TrackReport(
         source=src,
         units=arena_s.units,
         n_frames=n,
-        n_tracked=int(keep.sum()),
-        n_interpolated=int(filled.sum()),
-        n_lost=int(n - keep.sum() - filled.sum()),
-        rejected=rejected,
-        n_not_detected=int((~have).sum()),
+        n_tracked=n_tracked,
+        n_interpolated=n_filled,
+        n_lost=sum(r.n_lost for r in runs),
+        rejected=summed_rejections(runs),
+        n_not_detected=sum(int((~r.have).sum()) for r in runs),
         focal_px=geom.focal,
         focal_estimated=geom.focal_estimated,
         tilt_deg=geom.tilt_deg,
         camera_reproj_err_px=geom.reproj_err_px,
-        median_reproj_err_px=float(np.nanmedian(m.reproj)),
+        median_reproj_err_px=float(np.nanmedian(reproj)),
         anchors_used=geom.anchors_used,
         anchors_dropped=geom.dropped_anchors,
         anchors_unseen=tracker.unseen,
@@ -660,9 +616,9 @@ def track_video(
         camera=geom.describe(size),
         arena=df.attrs["arena"],
         marker_height=plane_height(segments),
-        marker_height_measured=math.nan if height is None else height.height,
-        marker_height_resolution=math.nan if height is None else height.resolution,
-        height_estimated=cfg.estimate_height and height is not None,
+        marker_height_measured=math.nan if r0.height is None else r0.height.height,
+        marker_height_resolution=math.nan if r0.height is None else r0.height.resolution,
+        height_estimated=cfg.estimate_height and r0.height is not None,
         corner_noise_px=tracker.noise.frame_px,
         fit_warn_px=tracker.noise.warn_px,
         camera_moves=tuple(s for s, _ in segments[1:]),
@@ -672,30 +628,43 @@ def track_video(
             **refined[0].to_json(),
             "used": cfg.refine_camera and geom.camera is refined[0].camera,
         },
+        robots=tuple(robot_track(r) for r in runs) if multi else (),
     )
     return df, report
 
 
-def _measure_segments(
-    corners: FloatArray,
-    have: BoolArray,
-    segments: list[tuple[int, PlaneMap | None]],
-    robot: RobotSpec,
-) -> tuple[_Measured, BoolArray]:
-    """:func:`_measure` with each segment's camera; also which frames were mapped (a
-    segment whose camera could not be fitted again maps none)."""
-    n = len(corners)
-    out = _Measured(*(np.full(n, np.nan) for _ in range(6)))
-    mapped = np.zeros(n, dtype=bool)
-    for k, (_, g) in enumerate(segments):
-        sel = have & in_segment(n, segments, k)
-        if g is None or not sel.any():
-            continue
-        m = _measure(corners, sel, g, robot)
-        for f in dataclasses.fields(_Measured):
-            getattr(out, f.name)[sel] = getattr(m, f.name)[sel]
-        mapped |= sel
-    return out, mapped
+def _robot_runs(
+    tracker: _Tracker, ts: IntArray, segments: Segments, cfg: TrackConfig
+) -> tuple[list[RobotRun], Segments, dict[int, Refinement]]:
+    """Steps 3 and 4 for every robot, after the self-checks chose the cameras (over the
+    first robot's detections).
+
+    Returns:
+        ``(runs, segments, refinements)``: one run per robot (the arena's order), the
+        first robot's segments as mapped, each segment's refinement by its first frame.
+
+    Raises:
+        TrackingError: a robot's marker was never detected.
+    """
+    arena, n, noise = tracker.arena, len(ts), tracker.noise
+    assert noise is not None
+    corners = [
+        np.frombuffer(c, dtype=np.float64).reshape(n, 4, 2).copy() for c in tracker.buf.corners
+    ]
+    haves = [cast(BoolArray, np.isfinite(c).all(axis=(1, 2))) for c in corners]
+    for robot, have in zip(arena.robots, haves, strict=True):
+        if not have.any():
+            view = arena.with_robot(robot)
+            raise TrackingError(robot_not_found(view, n, tracker.source, tracker.detector))
+    first = arena.with_robot(arena.robot)
+    segments, height, refined = choose_cameras(
+        corners[0], haves[0], segments, first, tracker.medians, noise, cfg
+    )
+    runs = [run_robot(ts, corners[0], haves[0], segments, arena.robot, height, cfg, arena.units)]
+    for robot, c, have in zip(arena.robots[1:], corners[1:], haves[1:], strict=True):
+        segs, h = robot_segments(c, have, segments, robot, noise, cfg)
+        runs.append(run_robot(ts, c, have, segs, robot, h, cfg, arena.units))
+    return runs, segments, refined
 
 
 def _poses_table(
@@ -704,8 +673,8 @@ def _poses_table(
     y: FloatArray,
     yaw: FloatArray,
     status: npt.NDArray[np.str_],
-    m: _Measured,
-    buf: _Buffers,
+    m: Measured,
+    n_anchors: IntArray,
     arena: ArenaSpec,
 ) -> pd.DataFrame:
     """The poses DataFrame, with the units and the arena in ``attrs``."""
@@ -721,7 +690,7 @@ def _poses_table(
             "status": pd.Categorical(status, categories=["tracked", "interpolated", "lost"]),
             "reproj_err_px": m.reproj,
             "marker_px": m.mpx,
-            "n_anchors": np.frombuffer(buf.n_anchors, dtype=np.int16).astype(np.int64),
+            "n_anchors": n_anchors,
         }
     )
     df.attrs["units"] = arena.units
