@@ -28,8 +28,10 @@ $(DEV): $(STAMP) pyproject.toml
 demo: $(STAMP)
 	$(BIN)/labeltools demo -o demo-out --overwrite
 
+# One test process per core (at most 4); a test module's tests stay in
+# one process so that its fixtures are built once. Plain `pytest` runs them serially.
 test: $(DEV)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadscope
 
 lint: $(DEV)
 	$(BIN)/ruff check labeltools tests benchmarks
