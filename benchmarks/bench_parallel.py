@@ -14,8 +14,10 @@ bag-extract runs with ``encode_workers=1`` in every configuration: the PNG encod
 the second core in the in-process baseline, and this measures the recordings' parallelism.
 
 Targets (2 cores): ``--workers 2`` >= 1.6x the in-process run; Dask within 15 % of the pool.
-The Dask cluster is started before the timed runs (a cluster is long-lived) and its start
-time printed apart.
+The Dask cluster is started before each of its timed runs and closed after it (a cluster
+is long-lived, so its start and a warm-up importing what the pool's workers preload are
+not timed, only printed); it is not up while the other configurations run, whose CPU it
+would otherwise share.
 
 Run: ``.venv/bin/python benchmarks/bench_parallel.py [--bags 8] [--videos 8] [--repeat 3]``.
 """
@@ -23,12 +25,13 @@ Run: ``.venv/bin/python benchmarks/bench_parallel.py [--bags 8] [--videos 8] [--
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -124,6 +127,16 @@ def make_sessions(root: Path, n: int, frames: int) -> list[Any]:
     return out
 
 
+def _warm() -> None:
+    """Import what labeltools' worker processes preload (run on each Dask worker)."""
+    import importlib
+
+    from labeltools import _parallel
+
+    for name in _parallel._PRELOAD:
+        importlib.import_module(name)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--bags", type=int, default=8)
@@ -140,7 +153,6 @@ def main(argv: list[str] | None = None) -> int:
     from labeltools.tracking.many import track_many
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_parallel_"))
-    cluster = None
     try:
         t0 = time.perf_counter()
         bags = make_bags(tmp / "bags", args.bags, args.bag_frames)
@@ -148,22 +160,40 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{os.cpu_count()} cores; inputs made in {time.perf_counter() - t0:.1f} s: "
               f"{len(bags)} bags x {args.bag_frames} raw 640x480 frames, {len(sessions)} "
               f"sessions x {args.video_frames} frames at 1280x720")  # fmt: skip
-        configs: dict[str, ParallelOptions] = {
+        configs: dict[str, ParallelOptions | None] = {
             "in-process": ParallelOptions(),
             "--workers 2": ParallelOptions(workers=2),
         }
+        distributed: Any = None
         if not args.no_dask:
             try:
                 import distributed
             except ImportError:
                 print("Dask: the cluster extra is not installed; skipped")
             else:
-                t0 = time.perf_counter()
-                cluster = distributed.LocalCluster(
+                configs["Dask 2 workers"] = None  # the address of the cluster of the moment
+        starts: list[float] = []
+
+        @contextlib.contextmanager
+        def options_of(name: str) -> Iterator[ParallelOptions]:
+            # The cluster runs only around its own timed runs: with it up (idle), the
+            # pool's bag-extract took 9 s more process-tree CPU and ran 1.24x instead of
+            # 1.72x on 2 cores. Its start is not timed (a cluster is long-lived), only
+            # printed.
+            options = configs[name]
+            if options is not None:
+                yield options
+                return
+            t0 = time.perf_counter()
+            with (
+                distributed.LocalCluster(
                     n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-                )
-                print(f"Dask LocalCluster (2 workers) started in {time.perf_counter() - t0:.1f} s")
-                configs["Dask 2 workers"] = ParallelOptions(cluster=cluster.scheduler_address)
+                ) as cluster,
+                distributed.Client(cluster.scheduler_address) as client,
+            ):
+                client.run(_warm)  # as a cluster that has run labeltools tasks before
+                starts.append(time.perf_counter() - t0)
+                yield ParallelOptions(cluster=cluster.scheduler_address)
 
         def run_extract(name: str, parallel: ParallelOptions, k: int) -> Path:
             out = tmp / "out" / f"extract-{k}" / name.replace(" ", "_")
@@ -184,18 +214,27 @@ def main(argv: list[str] | None = None) -> int:
                 order = list(configs) if k % 2 == 0 else list(reversed(configs))
                 for name in order:
                     holder: list[Path] = []
+                    with options_of(name) as options:
 
-                    def once(
-                        n: str = name, h: list[Path] = holder, r: Any = runner, i: int = k
-                    ) -> None:
-                        h.append(r(n, configs[n], i))
+                        def once(
+                            n: str = name,
+                            h: list[Path] = holder,
+                            r: Any = runner,
+                            i: int = k,
+                            o: ParallelOptions = options,
+                        ) -> None:
+                            h.append(r(n, o, i))
 
-                    wall, cpu = timed(once)
+                        wall, cpu = timed(once)
                     outputs[name] = holder[0]
                     if name not in best or wall < best[name][0]:
                         best[name] = (wall, cpu)
             base_wall = best["in-process"][0]
             ref = files(outputs["in-process"])
+            if starts:
+                print(f"\nDask LocalCluster (2 workers) started in {min(starts):.1f}-"
+                      f"{max(starts):.1f} s (not timed)")  # fmt: skip
+                starts.clear()
             print(f"\n{step}: best of {args.repeat}")
             print(f"   {'configuration':16s} {'wall s':>8s} {'tree CPU s':>11s} "
                   f"{'speed-up':>9s}   output")  # fmt: skip
@@ -213,8 +252,6 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(tmp / "out", ignore_errors=True)
         return 0 if ok else 1
     finally:
-        if cluster is not None:
-            cluster.close()
         shutil.rmtree(tmp, ignore_errors=True)
 
 

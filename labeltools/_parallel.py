@@ -359,6 +359,24 @@ def _death(exitcode: int | None) -> str:
     return f"killed by {name}{oom}"
 
 
+#: Imported once by the fork server, so that every worker forked from it starts with them
+#: (the first server of a process fixes the list). Without them each worker imported its
+#: own NumPy, pandas, Arrow, OpenCV and rosbags: bag-extract of 8 bags on 2 workers took
+#: 8.5 s more CPU than in-process and ran 1.06x faster; with them 1.71x at the same CPU.
+#: A module that cannot be imported is skipped by the server.
+_PRELOAD = (
+    "labeltools",
+    "numpy",
+    "pandas",
+    "pyarrow.parquet",
+    "cv2",
+    "rosbags.highlevel",
+    "labeltools.bags.extraction",
+    "labeltools.tracking.many",
+    "labeltools.onboard_many",
+)
+
+
 def _run_pool(run: _Run[R], workers: int) -> None:
     # forkserver: workers are forked from a small server process started fresh (fork+exec)
     # with labeltools preloaded, so they inherit none of the parent's threads (the
@@ -368,7 +386,7 @@ def _run_pool(run: _Run[R], workers: int) -> None:
     # 0.27-0.49 ms; with numpy, cv2 and pyarrow imported by the task: fork 350-490 ms,
     # forkserver 480-530 ms, spawn 640-740 ms. Per recording (minutes) all of it is noise.
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["labeltools"])
+    ctx.set_forkserver_preload([*_PRELOAD, run.fn.__module__])
     todo = list(range(len(run.tasks)))
     while todo:
         started: SimpleQueue[tuple[int, int]] = ctx.SimpleQueue()
