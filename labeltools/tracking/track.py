@@ -556,32 +556,10 @@ def track_video(
     geom = segments[0][1]
     assert geom is not None
     multi = arena_s.multi_robot
-    checked = SelfCheck(
-        arena=arena_s.with_robot(arena_s.robot),
-        camera_file=camera_s is not None,
-        cfg=cfg,
-        source=src,
-        geom=geom,
-        noise=tracker.noise,
-        height=runs[0].height,
-        unseen=tracker.unseen,
-        image_size=size,
-        moves=[(s, g is not None) for s, g in segments[1:]],
-        refit_errors=tuple(tracker.refit_errors),
-        anchor_moves=tracker.anchor_moves,
-        refinement=refined.get(0),
-        label=arena_s.robot.label if multi else "",
+    warnings = _self_check_warnings(
+        tracker, runs, segments, refined, camera_file=camera_s is not None, image_size=size
     )
     r0 = runs[0]
-    warnings = checked.warnings(r0.m.size_ratio[r0.keep], r0.rejected)
-    for r in runs[1:]:
-        # The other robots' own check: their marker's size against its declared height.
-        own = dataclasses.replace(
-            checked, arena=arena_s.with_robot(r.robot), height=r.height, label=r.robot.label
-        )
-        w = own.size_warning(r.m.size_ratio[r.keep], r.rejected)
-        if w:
-            warnings.append(w)
     n_anchors = np.frombuffer(buf.n_anchors, dtype=np.int16).astype(np.int64)
     if multi:
         df = multi_poses_table(ts, runs, n_anchors, arena_s)
@@ -631,6 +609,49 @@ def track_video(
         robots=tuple(robot_track(r) for r in runs) if multi else (),
     )
     return df, report
+
+
+def _self_check_warnings(
+    tracker: _Tracker,
+    runs: list[RobotRun],
+    segments: Segments,
+    refined: dict[int, Refinement],
+    *,
+    camera_file: bool,
+    image_size: tuple[int, int],
+) -> list[str]:
+    """The self-checks' warnings: the camera fit, anchors, moves and the first robot's
+    height (:class:`SelfCheck`), then every other robot's marker size against its height."""
+    arena, cfg = tracker.arena, tracker.cfg
+    geom = segments[0][1]
+    assert geom is not None and tracker.noise is not None
+    checked = SelfCheck(
+        arena=arena.with_robot(arena.robot),
+        camera_file=camera_file,
+        cfg=cfg,
+        source=tracker.source,
+        geom=geom,
+        noise=tracker.noise,
+        height=runs[0].height,
+        unseen=tracker.unseen,
+        image_size=image_size,
+        moves=[(s, g is not None) for s, g in segments[1:]],
+        refit_errors=tuple(tracker.refit_errors),
+        anchor_moves=tracker.anchor_moves,
+        refinement=refined.get(0),
+        label=arena.robot.label if arena.multi_robot else "",
+    )
+    r0 = runs[0]
+    warnings = checked.warnings(r0.m.size_ratio[r0.keep], r0.rejected)
+    for r in runs[1:]:
+        # The other robots' own check: their marker's size against its declared height.
+        own = dataclasses.replace(
+            checked, arena=arena.with_robot(r.robot), height=r.height, label=r.robot.label
+        )
+        w = own.size_warning(r.m.size_ratio[r.keep], r.rejected)
+        if w:
+            warnings.append(w)
+    return warnings
 
 
 def _robot_runs(
