@@ -12,17 +12,11 @@ from labeltools.bags.camera import bag_camera, camera_info_topic, read_intrinsic
 from labeltools.camera import ROS_BODY_TO_OPTICAL
 from labeltools.dataset import read_dataset
 from labeltools.errors import BagError
+from tests.conftest import SHARED_FIXTURES
 from tests.factories.bags import SyntheticBag, make_bag, make_header, make_typestore
 from tests.factories.cli import run_cli
 
-NAV2 = (
-    Path(__file__).resolve().parents[2]
-    / "shared"
-    / "fixtures"
-    / "bags"
-    / "evo"
-    / "nav2_turtlebot.mcap"
-)
+NAV2 = SHARED_FIXTURES / "bags" / "evo" / "nav2_turtlebot.mcap"
 K = [500.0, 0.0, 319.5, 0.0, 505.0, 239.5, 0.0, 0.0, 1.0]
 D = [0.1, -0.2, 0.001, 0.002, 0.03]
 
