@@ -8,7 +8,7 @@ the card's arena), and each sequence's title names its robot(s).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,10 @@ from labeltools._typing import FloatArray, IntArray
 from labeltools.dataset import Dataset
 from labeltools.report._data import category_codes, relative_time_s, slug, times_ns, xy_of
 from labeltools.report._figures import Context, Fig, Section, ground_axes, palette
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["MAX_SEQUENCE_FIGURES", "section_trajectory"]
 
@@ -88,24 +92,33 @@ def section_trajectory(ds: Dataset, ctx: Context) -> Section:
     return sec
 
 
-def _all_sequences(
-    ctx: Context, xy: FloatArray, seq: IntArray, names: list[str], arena_note: str
-) -> Fig:
+def _by_group(
+    ctx: Context, xy: FloatArray, group: IntArray, names: list[str], *, labelled: bool
+) -> tuple[Figure, Axes, IntArray]:
+    """The (subsampled) frames on the ground, one colour per group (``group`` indexes
+    ``names``), each named in the legend's labels when ``labelled``."""
     fig = ctx.ground_figure()
     ax = fig.add_subplot()
     colours = palette(len(names))
     idx = ctx.subsample(len(xy))
     for k, name in enumerate(names):
-        m = seq[idx] == k
+        m = group[idx] == k
         ax.scatter(
             xy[idx[m], 0],
             xy[idx[m], 1],
             s=2,
             color=colours[k],
-            label=name if len(names) <= 20 else None,
+            label=name if labelled else None,
             rasterized=True,
         )
     ground_axes(ax, ctx, xy)
+    return fig, ax, idx
+
+
+def _all_sequences(
+    ctx: Context, xy: FloatArray, seq: IntArray, names: list[str], arena_note: str
+) -> Fig:
+    fig, ax, idx = _by_group(ctx, xy, seq, names, labelled=len(names) <= 20)
     ax.set_title(f"All {len(names)} sequences ({len(xy):,} frames)")
     if len(names) <= 20:
         ax.legend(markerscale=4, fontsize=7, loc="best")
@@ -140,14 +153,7 @@ def _all_robots(
     ctx: Context, xy: FloatArray, robot: IntArray, names: list[str], arena_note: str
 ) -> Fig:
     """Every robot's frames in one frame: a colour and a legend entry per robot."""
-    fig = ctx.ground_figure()
-    ax = fig.add_subplot()
-    colours = palette(len(names))
-    idx = ctx.subsample(len(xy))
-    for k, name in enumerate(names):
-        m = robot[idx] == k
-        ax.scatter(xy[idx[m], 0], xy[idx[m], 1], s=2, color=colours[k], label=name, rasterized=True)
-    ground_axes(ax, ctx, xy)
+    fig, ax, idx = _by_group(ctx, xy, robot, names, labelled=True)
     ax.set_title(f"{len(names)} robot{'s' if len(names) != 1 else ''} ({len(xy):,} frames)")
     ax.legend(markerscale=4, fontsize=7, loc="best")
     return Fig(
