@@ -178,7 +178,7 @@ def rig_camera(
             the arena is beside or behind it; without ``focal_px``, the arena would need
             a lens wider than :data:`~labeltools.synth.MAX_FOV_DEG`.
     """
-    from labeltools.synth.scene import SynthCamera, place_camera
+    from labeltools.synth.scene import SynthCamera, look_at_centre, place_camera
 
     width, height = resolution
     if focal_px is None:
@@ -197,16 +197,7 @@ def rig_camera(
             f"marker ({zr:g} mm)"
         )
     w, h = arena.width or 0.0, arena.height or 0.0
-    target = np.array([w / 2, h / 2, 0.0])
-    az = math.radians(azimuth_deg)
-    horiz = np.array([math.cos(az), math.sin(az), 0.0])
-    pos = target - camera_height * math.tan(math.radians(tilt_deg)) * horiz
-    pos[2] = camera_height
-    z_c = (target - pos) / np.linalg.norm(target - pos)
-    x_c = np.cross(horiz, [0.0, 0.0, 1.0])
-    x_c /= np.linalg.norm(x_c)
-    rot = np.stack([x_c, np.cross(z_c, x_c), z_c])
-    t = -rot @ pos
+    rot, t = look_at_centre(w, h, camera_height, tilt_deg, azimuth_deg)
     corners = np.array([[x, y, 0.0] for x in (0.0, w) for y in (0.0, h)])
     if np.any((corners @ rot.T + t)[:, 2] <= 0.05 * camera_height):
         raise ParameterError(

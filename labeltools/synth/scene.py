@@ -145,6 +145,24 @@ class SynthCamera:
         return np.asarray(k @ m, dtype=np.float64)
 
 
+def look_at_centre(
+    w: float, h: float, camera_height: float, tilt_deg: float, azimuth_deg: float
+) -> tuple[FloatArray, FloatArray]:
+    """World-to-camera ``(rot, t)`` of a camera ``camera_height`` above the floor, looking
+    along ``azimuth_deg`` and ``tilt_deg`` from vertical at the centre of a ``w`` x ``h``
+    arena (its image x axis level with the floor)."""
+    target = np.array([w / 2, h / 2, 0.0])
+    az = math.radians(azimuth_deg)
+    horiz = np.array([math.cos(az), math.sin(az), 0.0])
+    pos = target - camera_height * math.tan(math.radians(tilt_deg)) * horiz
+    pos[2] = camera_height
+    z_c = (target - pos) / np.linalg.norm(target - pos)
+    x_c = np.cross(horiz, [0.0, 0.0, 1.0])
+    x_c /= np.linalg.norm(x_c)
+    rot = np.stack([x_c, np.cross(z_c, x_c), z_c])
+    return rot, -rot @ pos
+
+
 def place_camera(
     arena: ArenaSpec,
     *,
@@ -185,17 +203,7 @@ def place_camera(
         raise ParameterError(
             f"camera azimuth must be a finite number of degrees, got {azimuth_deg}"
         )
-    target = np.array([w / 2, h / 2, 0.0])
-    az = math.radians(azimuth_deg)
-    horiz = np.array([math.cos(az), math.sin(az), 0.0])
-    pos = target - camera_height * math.tan(math.radians(tilt_deg)) * horiz
-    pos[2] = camera_height
-    z_c = (target - pos) / np.linalg.norm(target - pos)
-    x_c = np.cross(horiz, [0.0, 0.0, 1.0])
-    x_c /= np.linalg.norm(x_c)
-    y_c = np.cross(z_c, x_c)
-    rot = np.stack([x_c, y_c, z_c])
-    t = -rot @ pos
+    rot, t = look_at_centre(w, h, camera_height, tilt_deg, azimuth_deg)
     rim = 30.0
     xs, ys = np.array([-rim, w + rim]), np.array([-rim, h + rim])
     pts = np.array([[x, y, z] for x in xs for y in ys for z in (0.0, zr)])
