@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -48,8 +48,10 @@ __all__ = [
     "PoseSplit",
     "Poses",
     "colmap_camera",
+    "colmap_camera_fields",
     "describe_where",
     "export_json",
+    "extra_split_notes",
     "fmt",
     "frame_names",
     "image_names",
@@ -368,6 +370,19 @@ def colmap_camera(k: Intrinsics) -> tuple[str, list[float]]:
     return "FULL_OPENCV", base + d[:8]
 
 
+def colmap_camera_fields(k: Intrinsics) -> list[str]:
+    """``MODEL WIDTH HEIGHT PARAMS...`` of :func:`colmap_camera` as text, one field each.
+
+    The camera as COLMAP's ``cameras.txt`` (and kapture's ``sensors.txt``) write it after
+    the camera id; numbers are :func:`fmt`'s shortest text.
+
+    Raises:
+        ConfigError: see :func:`colmap_camera`.
+    """
+    model, params = colmap_camera(k)
+    return [model, str(k.width), str(k.height), *(fmt(v) for v in params)]
+
+
 # ----------------------------------------------------------------------------- jobs
 
 
@@ -468,6 +483,21 @@ class PoseExportReport:
             "camera": self.camera,
         }
         return report_json(self, splits, fields)
+
+
+def extra_split_notes(
+    splits: Iterable[str], file_of: Callable[[str], str], *, read: str
+) -> list[str]:
+    """The note naming the listings of splits other than train and test, if there are any.
+
+    For a format whose original loaders read only a train and a test listing (Cambridge,
+    7-Scenes): ``file_of(split)`` is a split's listing file, ``read`` says what those
+    loaders read (``"train and test"``).
+    """
+    extra = [file_of(s) for s in splits if s not in ("train", "test")]
+    if not extra:
+        return []
+    return [f"Loaders of the original read only {read}; {', '.join(extra)} is extra."]
 
 
 def renamed_warning(changed: Sequence[tuple[str, str]]) -> tuple[str, ...]:

@@ -35,6 +35,7 @@ from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
+    extra_split_notes,
     fmt,
     image_names,
     images_mode,
@@ -67,6 +68,11 @@ _HEADER = (
     "",
 )
 _RESERVED = ("README.md", "export.json")
+
+
+def _listing(split: str) -> str:
+    """The listing file of ``split``: ``dataset_<split>.txt``."""
+    return f"dataset_{split}.txt"
 
 
 def export_cambridge(
@@ -123,7 +129,7 @@ def export_cambridge(
             for i in rows.tolist():
                 c, q = poses.centre[i], q_cw[i]
                 lines.append(" ".join([rels[i], *(fmt(v) for v in (*c, *q))]))
-            name = f"dataset_{split}.txt"
+            name = _listing(split)
             write_lines(tmp / name, lines)
             splits[split] = PoseSplit(frames=len(rows), files=(name,))
         return splits
@@ -139,10 +145,7 @@ def export_cambridge(
         readme_of=lambda s: _readme(job, s),
     )
 
-    notes = []
-    if any(s not in ("train", "test") for s in splits):
-        others = ", ".join(f"dataset_{s}.txt" for s in splits if s not in ("train", "test"))
-        notes.append(f"Loaders of the original read only train and test; {others} is extra.")
+    notes = extra_split_notes(splits, _listing, read="train and test")
     return Path(output), report(
         job,
         output,

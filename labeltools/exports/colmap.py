@@ -43,7 +43,7 @@ from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
-    colmap_camera,
+    colmap_camera_fields,
     fmt,
     image_names,
     images_mode,
@@ -106,9 +106,7 @@ def export_colmap(
         unsplit_as=unsplit_as,
         overwrite=overwrite,
     )
-    k = job.intrinsics
-    model, params = colmap_camera(k)
-    camera_line = " ".join([model, str(k.width), str(k.height), *(fmt(v) for v in params)])
+    camera_line = " ".join(colmap_camera_fields(job.intrinsics))
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw, t_cw = poses.q_cw, poses.t_cw
     rels, renamed = image_names(job)

@@ -42,7 +42,7 @@ from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
-    colmap_camera,
+    colmap_camera_fields,
     fmt,
     image_names,
     images_mode,
@@ -124,11 +124,8 @@ def export_kapture(
                 "split first"
             )
         folders[split] = folder_of(split)
-    k = job.intrinsics
-    model, params = colmap_camera(k)
     sensor = ", ".join(
-        [DEVICE_ID, "onboard camera", "camera", model, str(k.width), str(k.height)]
-        + [fmt(v) for v in params]
+        [DEVICE_ID, "onboard camera", "camera", *colmap_camera_fields(job.intrinsics)]
     )
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw, t_cw = poses.q_cw, poses.t_cw

@@ -38,6 +38,7 @@ from labeltools.exports._poses import (
     Job,
     PoseExportReport,
     PoseSplit,
+    extra_split_notes,
     fmt,
     images_mode,
     place_images,
@@ -157,10 +158,7 @@ def export_7scenes(
             f"({', '.join(sorted(e or 'none' for e in exts - {'.png'}))}); readers of the "
             "original 7-Scenes look for frame-XXXXXX.color.png"
         )
-    notes = []
-    if any(s not in ("train", "test") for s in splits):
-        others = ", ".join(split_file(s) for s in splits if s not in ("train", "test"))
-        notes.append(f"Loaders of the original read only TrainSplit/TestSplit; {others} is extra.")
+    notes = extra_split_notes(splits, split_file, read="TrainSplit/TestSplit")
     return Path(output), report(
         job, output, splits, format="7scenes", images=images, notes=notes, warnings=warnings
     )
