@@ -224,3 +224,41 @@ def test_make_trajectory_is_the_reference_bit_for_bit(
     ref = T.make_trajectory(np.random.default_rng(seed), 450, **kw)
     for name in ("x", "y", "theta", "v", "omega"):
         assert getattr(fast, name).tobytes() == getattr(ref, name).tobytes(), name
+
+
+def test_frames_render_on_one_opencv_thread_while_encoding_and_the_count_comes_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """While the encoder thread keeps a core busy, OpenCV renders with one thread (its own
+    workers would take turns with the encoder on that core); afterwards, and after a
+    failure, the caller's thread count is what it was."""
+    import cv2
+
+    seen: list[int] = []
+    saved = synth.OverheadRenderer.render
+
+    def render(self: synth.OverheadRenderer, *args: Any, **kw: Any) -> np.ndarray:
+        seen.append(cv2.getNumThreads())
+        return saved(self, *args, **kw)
+
+    monkeypatch.setattr(synth.OverheadRenderer, "render", render)
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        spec = synth.SessionSpec(seed=4, n_frames=6, width=160, height=120)
+        synth.render_session(tmp_path / "a", spec)
+        assert seen == [1] * 6
+        assert cv2.getNumThreads() == 2
+        seen.clear()
+        _serial(tmp_path / "b", spec)  # the serial path leaves OpenCV's threads alone
+        assert seen == [2] * 6
+
+        def broken(self: synth.OverheadRenderer, *args: Any, **kw: Any) -> np.ndarray:
+            raise OSError("render failed")
+
+        monkeypatch.setattr(synth.OverheadRenderer, "render", broken)
+        with pytest.raises(OSError, match="render failed"):
+            synth.render_session(tmp_path / "c", spec)
+        assert cv2.getNumThreads() == 2
+    finally:
+        cv2.setNumThreads(before)

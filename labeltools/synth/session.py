@@ -381,6 +381,12 @@ def _write_video(
     times = tl.times
     encoder = _Encoder(writer) if overlap else None
     write = writer.write if encoder is None else encoder.write
+    # The encoder keeps one core busy; OpenCV's own worker threads in the rendering
+    # would take turns on it with the encoder. One thread renders (OpenCV's results do
+    # not depend on its thread count) and the encoder keeps its core.
+    threads = cv2.getNumThreads()
+    if encoder is not None:
+        cv2.setNumThreads(1)
     try:
         with (tmp / TIMES).open("w", encoding="utf-8", newline="\n") as csv:
             csv.write("frame,timestamp_ns\n")
@@ -401,6 +407,7 @@ def _write_video(
     finally:
         failed = None if encoder is None else encoder.stop()
         writer.release()
+        cv2.setNumThreads(threads)
     if failed is not None:
         raise failed
 
