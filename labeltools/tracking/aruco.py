@@ -36,10 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from labeltools._typing import FloatArray, UInt8Array
+from labeltools._typing import FloatArray, IntArray, UInt8Array
 from labeltools.errors import ConfigError
 
 __all__ = ["ROI", "ArucoDetector", "Detection", "marker_side_px", "refine_edges", "roi_around"]
+
+#: Corner k's neighbours in a (4, 2) quadrilateral: the one before and the one after.
+_PREV = np.array([3, 0, 1, 2])
+_NEXT = np.array([1, 2, 3, 0])
 
 ROI = tuple[int, int, int, int]
 """Region of interest ``(x0, y0, x1, y1)`` in pixels, half-open, clipped to the image."""
@@ -64,7 +68,7 @@ class Detection:
 
 def marker_side_px(corners: FloatArray) -> float:
     """Mean side length (px) of a (4, 2) marker quadrilateral."""
-    d = np.roll(corners, -1, axis=0) - corners
+    d = corners[_NEXT] - corners
     return float(np.mean(np.hypot(d[:, 0], d[:, 1])))
 
 
@@ -217,24 +221,34 @@ def _grids(samples: int, step: float) -> tuple[FloatArray, FloatArray]:
     return np.linspace(-1.0, 1.0, n_off), np.linspace(0.2, 0.8, samples)
 
 
-_PREV = np.array([3, 0, 1, 2])
-_NEXT = np.array([1, 2, 3, 0])
+_TURN = np.array([1.0, -1.0])  # (dx, dy) -> (dy, -dx) after reversing: a side's normal
+
+
+@functools.lru_cache(maxsize=8)
+def _row_starts(samples: int, n_off: int) -> IntArray:
+    """Flat index of each profile row's first offset in a (4, n_off) table (constant)."""
+    return np.repeat(np.arange(4, dtype=np.intp) * n_off, samples)
 
 
 def _side_lines(
     grey: Any, c: FloatArray, *, bits: int, samples: int, step: float, min_contrast: float
 ) -> FloatArray | None:
-    """Homogeneous lines (4, 3) fitted to sub-pixel edge points of each side, or None."""
+    """Homogeneous lines (4, 3) fitted to sub-pixel edge points of each side, or None.
+
+    Runs a few times a frame on 4 x ``samples`` points, so it is written for few numpy
+    calls: one remap samples every profile, and the edge search and the line fits work on
+    all sides at once.
+    """
     import cv2
 
     sides = c[_NEXT] - c
     length = np.hypot(sides[:, 0], sides[:, 1])
-    if np.any(length < 4.0):
+    if length.min() < 4.0:
         return None
-    d = sides / length[:, None]
-    n = np.column_stack([d[:, 1], -d[:, 0]])
-    mid = c + 0.5 * sides
-    n *= np.where(np.sum(n * (mid - c.mean(axis=0)), axis=1) < 0, -1.0, 1.0)[:, None]  # out
+    n = sides[:, ::-1] * (_TURN / length[:, None])  # unit normals (dy, -dx)
+    # Outward: on the side of the line away from the centre.
+    out = np.einsum("ij,ij->i", n, c + 0.5 * sides - c.mean(axis=0))
+    n[out < 0] *= -1.0
     # Profile half-length: a bit more than half a cell across the side, so the profile
     # spans the black border and the quiet zone but not the bits inside.
     across = 0.5 * (length[_PREV] + length[_NEXT])
@@ -244,51 +258,52 @@ def _side_lines(
     offs = half[:, None] * unit[None, :]  # (4, O)
     base = c[:, None, :] + frac[None, :, None] * sides[:, None, :]  # (4, S, 2)
     pts = base[:, :, None, :] + offs[:, None, :, None] * n[:, None, None, :]  # (4, S, O, 2)
-    mx = np.ascontiguousarray(pts[..., 0].reshape(4 * samples, n_off), dtype=np.float32)
-    my = np.ascontiguousarray(pts[..., 1].reshape(4 * samples, n_off), dtype=np.float32)
-    prof = np.asarray(
-        cv2.remap(grey, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
-        dtype=np.float64,
-    )
+    maps = pts.reshape(4 * samples, n_off, 2).astype(np.float32)
+    prof = cv2.remap(grey, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    prof = prof.astype(np.float64)
     m = max(2, n_off // 5)
-    lo = prof[:, :m].mean(axis=1)
-    hi = prof[:, -m:].mean(axis=1)
+    lo = prof[:, :m].sum(axis=1) / m
+    hi = prof[:, -m:].sum(axis=1) / m
     level = 0.5 * (lo + hi)
     above = prof >= level[:, None]
-    rise = ~above[:, :-1] & above[:, 1:]
-    ok = (rise.sum(axis=1) == 1) & (hi - lo >= min_contrast)
-    i = np.argmax(rise, axis=1)
-    rows = np.arange(len(prof))
-    p0 = prof[rows, i]
-    p1 = prof[rows, i + 1]
-    frac_t = np.where(ok, (level - p0) / np.where(p1 > p0, p1 - p0, 1.0), 0.0)
-    off_rows = np.repeat(offs, samples, axis=0)
-    edge = (off_rows[rows, i] + frac_t * (off_rows[rows, i + 1] - off_rows[rows, i])).reshape(
-        4, samples
-    )
+    rise = above[:, 1:] > above[:, :-1]  # below, then at or above the level
+    ok = (np.count_nonzero(rise, axis=1) == 1) & (hi - lo >= min_contrast)
     w = ok.reshape(4, samples).astype(np.float64)
-    if np.any(w.sum(axis=1) < 4):
+    if w.sum(axis=1).min() < 4:
         return None
+    i = rise.argmax(axis=1)
+    flat = np.arange(len(prof)) * n_off + i
+    p0 = prof.ravel()[flat]
+    p1 = prof.ravel()[flat + 1]
+    frac_t = np.where(ok, (level - p0) / np.where(p1 > p0, p1 - p0, 1.0), 0.0)
+    at = _row_starts(samples, n_off) + i
+    o0 = offs.ravel()[at]
+    edge = (o0 + frac_t * (offs.ravel()[at + 1] - o0)).reshape(4, samples)
     p = base + edge[..., None] * n[:, None, :]  # (4, S, 2) edge points
     for _ in range(2):
         # Total least squares per side, all four at once (weighted moments).
         sw = w.sum(axis=1)
         mu = np.einsum("ks,ksj->kj", w, p) / sw[:, None]
         q = p - mu[:, None, :]
-        sxx = np.einsum("ks,ks->k", w, q[..., 0] ** 2)
-        syy = np.einsum("ks,ks->k", w, q[..., 1] ** 2)
-        sxy = np.einsum("ks,ks->k", w, q[..., 0] * q[..., 1])
-        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # direction of the line
-        normal = np.column_stack([-np.sin(theta), np.cos(theta)])
+        mom = np.einsum("ks,ksi,ksj->kij", w, q, q)  # (4, 2, 2) second moments
+        theta = 0.5 * np.arctan2(2.0 * mom[:, 0, 1], mom[:, 0, 0] - mom[:, 1, 1])
+        normal = np.stack([-np.sin(theta), np.cos(theta)], axis=1)  # normal of the line
         res = np.einsum("ksj,kj->ks", q, normal)
-        sd = np.sqrt(np.einsum("ks,ks->k", w, res**2) / sw)
+        sd = np.sqrt(np.einsum("ks,ks->k", w, res * res) / sw)
         bad = (w > 0) & (np.abs(res) > np.maximum(0.3, 3.0 * sd)[:, None])
         if not bad.any():
             break
-        w = np.where(bad, 0.0, w)
-        if np.any(w.sum(axis=1) < 4):
+        w[bad] = 0.0
+        if w.sum(axis=1).min() < 4:
             return None
-    return np.column_stack([normal, -np.sum(normal * mu, axis=1)])
+    return np.column_stack([normal, -np.einsum("kj,kj->k", normal, mu)])
+
+
+def _meet(l1: FloatArray, l2: FloatArray) -> FloatArray:
+    """Row-wise cross products of homogeneous lines (k, 3): their intersections."""
+    a1, b1, c1 = l1.T
+    a2, b2, c2 = l2.T
+    return np.stack([b1 * c2 - c1 * b2, c1 * a2 - a1 * c2, a1 * b2 - b1 * a2], axis=1)
 
 
 def refine_edges(
@@ -327,7 +342,7 @@ def refine_edges(
         )
         if lines is None:
             return c0
-        h = np.cross(lines[_PREV], lines)  # corner k = side k-1 x side k
+        h = _meet(lines[_PREV], lines)  # corner k = side k-1 x side k
         if np.any(np.abs(h[:, 2]) < 1e-12):
             return c0
         new = h[:, :2] / h[:, 2:3]
