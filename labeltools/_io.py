@@ -26,7 +26,6 @@ by :func:`atomic_dir` or :func:`atomic_file`, which keep these invariants:
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import errno
 import fcntl
 import json
@@ -44,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, TypeAlias
 
+from labeltools import _rename
 from labeltools._typing import PathLike
 from labeltools.errors import OutputError, OutputExistsError
 
@@ -527,52 +527,7 @@ def check_output(
     return Path(path)
 
 
-# ----------------------------------------------------------------------------- renames
-
-_RENAME_NOREPLACE = 1
-_RENAME_EXCHANGE = 2
-_AT_FDCWD = -100
-
-
-def _renameat2(src: Path, dst: Path, flags: int) -> bool:
-    """``renameat2(src, dst, flags)``; False where the system or filesystem lacks it."""
-    libc = _libc()
-    fn = getattr(libc, "renameat2", None) if libc is not None else None
-    if fn is None:
-        return False
-    rc = fn(_AT_FDCWD, os.fsencode(src), _AT_FDCWD, os.fsencode(dst), ctypes.c_uint(flags))
-    if rc == 0:
-        return True
-    err = ctypes.get_errno()
-    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
-        return False
-    raise OSError(err, os.strerror(err), str(dst))
-
-
-_libc_cache: list[ctypes.CDLL | None] = []
-
-
-def _libc() -> ctypes.CDLL | None:
-    if not _libc_cache:
-        try:
-            _libc_cache.append(ctypes.CDLL(None, use_errno=True))
-        except OSError:  # pragma: no cover - no C library to load
-            _libc_cache.append(None)
-    return _libc_cache[0]
-
-
-def _move_noreplace(src: Path, dst: Path) -> None:
-    """Rename ``src`` to ``dst``, raising FileExistsError if anything is at ``dst``."""
-    if _renameat2(src, dst, _RENAME_NOREPLACE):
-        return
-    if src.is_file():
-        os.link(src, dst)  # atomic: fails with EEXIST
-        os.unlink(src)
-        return
-    # No renameat2 here: a small window remains between this check and the rename.
-    if dst.exists() or dst.is_symlink():
-        raise FileExistsError(errno.EEXIST, "exists", str(dst))
-    os.rename(src, dst)
+# ----------------------------------------------------------------------------- commit
 
 
 def _temp_name(final: Path) -> Path:
@@ -584,7 +539,7 @@ def _temp_name(final: Path) -> Path:
 def _commit(tmp: Path, final: Path, *, overwrite: bool, kind: OutputKind) -> None:
     """Move the finished ``tmp`` to ``final``; never replace what labeltools may not."""
     try:
-        _move_noreplace(tmp, final)
+        _rename.move_noreplace(tmp, final)
         return
     except FileExistsError:
         pass
@@ -600,16 +555,16 @@ def _commit(tmp: Path, final: Path, *, overwrite: bool, kind: OutputKind) -> Non
         raise OutputError(
             f"{exc} (it changed during this run; this run's output was removed)"
         ) from None
-    if _renameat2(tmp, final, _RENAME_EXCHANGE):
+    if _rename.renameat2(tmp, final, _rename.RENAME_EXCHANGE):
         _remove(tmp)  # tmp now holds the old output
         return
     aside = _temp_name(final)  # named like a temp sibling, so a crash here is swept too
     os.rename(final, aside)
     try:
-        _move_noreplace(tmp, final)
+        _rename.move_noreplace(tmp, final)
     except BaseException:
         with contextlib.suppress(OSError):
-            _move_noreplace(aside, final)
+            _rename.move_noreplace(aside, final)
         raise
     _remove(aside)
 

@@ -52,7 +52,7 @@ from labeltools.frames_arrow import (
 from labeltools.image_roots import ImageRoots, derived_card, image_inputs
 from labeltools.image_roots import link_images as _link_images
 from labeltools.schema import validate
-from labeltools.tables import _read_arrow, _to_pandas, _write_parquet, read_table, write_table
+from labeltools.tables import read_arrow, read_table, table_to_pandas, write_parquet, write_table
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -91,7 +91,7 @@ CARD_NAME = "dataset.json"
 IMAGES_DIR = "images"
 #: Files beside frames.parquet that later steps carry forward unchanged.
 SIDECARS = ("zones.json",)
-_PROVENANCE_KEY = b"labeltools.provenance"
+PROVENANCE_KEY = b"labeltools.provenance"
 
 # ----------------------------------------------------------------------------- datasets
 
@@ -320,11 +320,11 @@ def read_dataset(path: PathLike, *, image_roots: Mapping[str, PathLike] | None =
         InputError: the directory or one of its files is missing or unreadable.
         SchemaError: frames.parquet does not match the schema or its version.
     """
-    src = _open_dataset(path, image_roots=image_roots)
-    return Dataset(_to_pandas(src.table), src.card, src.root, src.root_overrides)
+    src = open_dataset(path, image_roots=image_roots)
+    return Dataset(table_to_pandas(src.table), src.card, src.root, src.root_overrides)
 
 
-def _open_dataset(
+def open_dataset(
     path: PathLike,
     *,
     with_fingerprint: bool = False,
@@ -361,7 +361,7 @@ def _open_dataset(
     elif with_fingerprint:
         table, fp = read_hashed(frames_path)
     else:
-        table = _read_arrow(frames_path, kind="frames")
+        table = read_arrow(frames_path, kind="frames")
     card = read_card(card_path)
     given = {k: os.fspath(v) for k, v in (image_roots or {}).items()}
     check_image_paths(table, frames_path, roots=[*card.image_roots, *given])
@@ -448,10 +448,10 @@ class DatasetWriter:
     def _write(self, table: pa.Table, extra_columns: Sequence[str], card: Card) -> None:
         """Write a validated frames ``table`` and the card."""
         prov = json.dumps([s.to_json() for s in card.provenance], sort_keys=True, default=str)
-        _write_parquet(
+        write_parquet(
             table,
             self.tmp / FRAMES_NAME,
-            metadata={_PROVENANCE_KEY.decode(): prov, "labeltools.units": card.units},
+            metadata={PROVENANCE_KEY.decode(): prov, "labeltools.units": card.units},
         )
         # The counts Card.to_json(frames) adds, taken from Arrow (no pandas copy).
         self._write_card(card, extra_columns, card_counts(table))
@@ -683,7 +683,7 @@ class DatasetSource:
         if columns is not None:
             want = set(columns)
             t = t.select([c for c in t.column_names if c in want])
-        return _to_pandas(t)
+        return table_to_pandas(t)
 
     def kernel_frames(self, columns: Sequence[str]) -> pd.DataFrame:
         """:meth:`frames` of ``columns`` for a step's kernel, except that a numeric column
@@ -697,7 +697,7 @@ class DatasetSource:
             numeric = pa.types.is_floating(col.type) or pa.types.is_integer(col.type)
             if numeric and col.num_chunks == 1 and col.null_count == 0:
                 plain[name] = col.chunk(0).to_numpy()
-        rest = _to_pandas(t.select([c for c in t.column_names if c not in plain]))
+        rest = table_to_pandas(t.select([c for c in t.column_names if c not in plain]))
         cols = {c: plain[c] if c in plain else rest[c] for c in t.column_names}
         return pd.DataFrame(cols, copy=False)
 
@@ -725,7 +725,7 @@ def deriving_source(
         return
     inputs = [Path(dataset), *image_inputs(dataset)]
     with claim_output(output, overwrite=overwrite, inputs=inputs, kind="dataset"):
-        yield _open_dataset(dataset, with_fingerprint=True, image_roots=image_roots)
+        yield open_dataset(dataset, with_fingerprint=True, image_roots=image_roots)
 
 
 def write_derived_table(

@@ -77,7 +77,7 @@ def read_hashed(path: Path) -> tuple[pa.Table, Background]:
     """
     from labeltools.card import fingerprint_bytes
     from labeltools.errors import InputError
-    from labeltools.tables import _read_arrow
+    from labeltools.tables import read_arrow
 
     try:
         mapped = pa.memory_map(str(path))
@@ -86,7 +86,7 @@ def read_hashed(path: Path) -> tuple[pa.Table, Background]:
         if not path.exists():
             raise InputError(f"{path} does not exist") from exc
         raise InputError(f"{path} is not a readable Parquet file: {exc}") from exc
-    table = _read_arrow(path, kind="frames", data=data)
+    table = read_arrow(path, kind="frames", data=data)
     return table, Background(fingerprint_bytes, memoryview(data))
 
 
@@ -179,13 +179,13 @@ def derived_table(
     """Rows ``keep`` of a validated frames table, with the ``replace`` columns set.
 
     Equal, column by column and chunk by chunk, to what the pandas path gives
-    (``_to_pandas``, row mask, column assignment, ``validate``), so frames.parquet keeps
+    (``table_to_pandas``, row mask, column assignment, ``validate``), so frames.parquet keeps
     its bytes: one chunk per column, dictionaries unified, NaN (not null) in float columns
     (pandas holds a missing float as NaN). Extra columns take the pandas path itself,
     since their types may change in it.
     """
-    from labeltools.schema import FRAMES, _to_table
-    from labeltools.tables import _to_pandas
+    from labeltools.schema import FRAMES, as_arrow_table
+    from labeltools.tables import table_to_pandas
 
     keep = np.asarray(keep, dtype=bool)
     mask = None if keep.all() else pa.array(keep)
@@ -194,8 +194,8 @@ def derived_table(
     extras = [n for n in names if FRAMES.get(n) is None and n not in replace]
     pd_extras = None
     if extras:
-        df = _to_pandas(table.select(extras))
-        pd_extras = _to_table(df[np.asarray(keep, dtype=bool)].reset_index(drop=True))
+        df = table_to_pandas(table.select(extras))
+        pd_extras = as_arrow_table(df[np.asarray(keep, dtype=bool)].reset_index(drop=True))
     arrays: list[pa.ChunkedArray] = []
     for name in names:
         if name in replace:

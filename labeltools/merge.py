@@ -289,7 +289,7 @@ def merge_datasets(
         OutputError: ``out`` is an input, or exists and ``overwrite`` is not given.
     """
     from labeltools._io import claim_output
-    from labeltools.dataset import SIDECARS, Step, _open_dataset, open_writer
+    from labeltools.dataset import SIDECARS, Step, open_dataset, open_writer
     from labeltools.image_roots import image_inputs
     from labeltools.image_roots import link_images as _link_images
     from labeltools.parts import write_part
@@ -310,7 +310,7 @@ def merge_datasets(
         final = stack.enter_context(
             claim_output(out, overwrite=overwrite, inputs=guarded, kind="dataset")
         )
-        srcs = [_open_dataset(p, with_fingerprint=True) for p in paths]
+        srcs = [open_dataset(p, with_fingerprint=True) for p in paths]
         for other in srcs[1:]:  # the cards' facts agree with the first input's, or stop
             _check_pair(srcs[0], other)
         _check_unique(srcs)

@@ -199,8 +199,8 @@ def write_part(
             sequence.
         OutputError: a part whose name differs only by letter case exists (module doc).
     """
-    from labeltools.dataset import _PROVENANCE_KEY
-    from labeltools.tables import _write_parquet
+    from labeltools.dataset import PROVENANCE_KEY
+    from labeltools.tables import write_parquet
 
     name = part_file_name(sequence)
     report = validate(frames, "frames")
@@ -226,8 +226,8 @@ def write_part(
     tmp = folder / f".{name}.{rand}.tmp"
     prov = json.dumps([s.to_json() for s in provenance], sort_keys=True, default=str)
     try:
-        _write_parquet(
-            table, tmp, metadata={_PROVENANCE_KEY.decode(): prov, "labeltools.units": units}
+        write_parquet(
+            table, tmp, metadata={PROVENANCE_KEY.decode(): prov, "labeltools.units": units}
         )
         digest = _sha256(tmp)
         _commit_part(tmp, final)
@@ -244,11 +244,11 @@ def write_part(
 
 
 def _commit_part(tmp: Path, final: Path) -> None:
-    from labeltools._io import _move_noreplace
+    from labeltools._rename import move_noreplace
     from labeltools.errors import OutputError
 
     try:
-        _move_noreplace(tmp, final)
+        move_noreplace(tmp, final)
     except FileExistsError:
         if final.name not in os.listdir(final.parent):
             clash = next(
@@ -491,9 +491,9 @@ def read_parts(root: Path, parts: Sequence[PartInfo], card_path: Path) -> pa.Tab
 
 def part_steps(root: Path, part: PartInfo) -> list[Mapping[str, Any]]:
     """The provenance kept in a part's Parquet metadata (the steps that made its frames)."""
-    from labeltools.dataset import _PROVENANCE_KEY
+    from labeltools.dataset import PROVENANCE_KEY
 
     meta = pq.read_schema(root / part.file).metadata or {}
-    raw = meta.get(_PROVENANCE_KEY)
+    raw = meta.get(PROVENANCE_KEY)
     doc = json.loads(raw) if raw else []
     return list(doc) if isinstance(doc, list) else []

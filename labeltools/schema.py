@@ -212,7 +212,7 @@ def _all_null_type(t: pa.DataType) -> bool:
     )
 
 
-def _to_table(data: pa.Table | pd.DataFrame) -> pa.Table:
+def as_arrow_table(data: pa.Table | pd.DataFrame) -> pa.Table:
     if isinstance(data, pa.Table):
         return data
     import numpy as np
@@ -256,7 +256,7 @@ def validate(
     """
     s = spec(kind)
     where = f"{source}: " if source is not None else ""
-    table = _to_table(data)
+    table = as_arrow_table(data)
     problems: list[str] = []
     present = set(table.column_names)
     missing = [f.name for f in s.fields if f.required and f.name not in present]

@@ -37,11 +37,11 @@ def write_table(
     """
     report = validate(data, kind)
     with atomic_file(path, overwrite=overwrite, inputs=inputs, kind="poses") as tmp:
-        _write_parquet(report.table, tmp, metadata=metadata)
+        write_parquet(report.table, tmp, metadata=metadata)
     return Path(path)
 
 
-def _write_parquet(table: pa.Table, path: Path, *, metadata: Mapping[str, str] | None) -> None:
+def write_parquet(table: pa.Table, path: Path, *, metadata: Mapping[str, str] | None) -> None:
     meta = dict(table.schema.metadata or {})
     for k, v in (metadata or {}).items():
         meta[k.encode()] = v.encode()
@@ -60,10 +60,10 @@ def _write_parquet(table: pa.Table, path: Path, *, metadata: Mapping[str, str] |
 
 def read_table(path: PathLike, *, kind: TableKind) -> pd.DataFrame:
     """Read and validate a ``kind`` Parquet table written by labeltools."""
-    return _to_pandas(_read_arrow(path, kind=kind))
+    return table_to_pandas(read_arrow(path, kind=kind))
 
 
-def _read_arrow(path: PathLike, *, kind: TableKind, data: pa.Buffer | None = None) -> pa.Table:
+def read_arrow(path: PathLike, *, kind: TableKind, data: pa.Buffer | None = None) -> pa.Table:
     """:func:`read_table` before the pandas conversion: the validated Arrow table.
 
     ``data``: the file's bytes already in memory (e.g. a memory map of ``path``), parsed
@@ -85,7 +85,7 @@ def _read_arrow(path: PathLike, *, kind: TableKind, data: pa.Buffer | None = Non
     return report.table
 
 
-def _to_pandas(table: pa.Table) -> pd.DataFrame:
+def table_to_pandas(table: pa.Table) -> pd.DataFrame:
     import pandas as pd
 
     mapping = {

@@ -60,13 +60,13 @@ def test_failure_mid_write_leaves_nothing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exc: BaseException
 ) -> None:
     frames = make_frames(np.random.default_rng(1), 3)
-    real = dsmod._write_parquet
+    real = dsmod.write_parquet
 
     def broken(table: pa.Table, path: Path, **kw: object) -> None:
         real(table, path, **kw)  # the file is half there...
         raise exc
 
-    monkeypatch.setattr(dsmod, "_write_parquet", broken)
+    monkeypatch.setattr(dsmod, "write_parquet", broken)
     with pytest.raises(type(exc)):
         write_dataset(frames, tmp_path / "ds", card=Card(name="t"))
     assert list(tmp_path.iterdir()) == []
@@ -77,7 +77,7 @@ def test_failure_during_overwrite_keeps_old_output(
 ) -> None:
     frames = make_frames(np.random.default_rng(1), 3)
     write_dataset(frames, tmp_path / "ds", card=Card(name="old"))
-    monkeypatch.setattr(dsmod, "_write_parquet", lambda *a, **k: (_ for _ in ()).throw(OSError()))
+    monkeypatch.setattr(dsmod, "write_parquet", lambda *a, **k: (_ for _ in ()).throw(OSError()))
     with pytest.raises(OSError):
         write_dataset(frames, tmp_path / "ds", card=Card(name="new"), overwrite=True)
     assert read_dataset(tmp_path / "ds").card.name == "old"

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import labeltools as lt
-from labeltools import _io
+from labeltools import _io, _rename
 from labeltools._io import MARKER_NAME, atomic_dir, atomic_file, claim_output, recognise
 from labeltools.errors import OutputError, OutputExistsError
 from tests.bad_inputs.harness import snapshot
@@ -259,19 +259,19 @@ def test_the_commit_never_replaces(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, have_renameat2: bool
 ) -> None:
     if not have_renameat2:
-        monkeypatch.setattr(_io, "_renameat2", lambda src, dst, flags: False)
+        monkeypatch.setattr(_rename, "renameat2", lambda src, dst, flags: False)
     for make in (lambda p: p.mkdir(), lambda p: p.write_text("theirs")):
         dst = tmp_path / f"dst{have_renameat2}"
         src_dir = tmp_path / "src_dir"
         src_dir.mkdir()
         make(dst)
         with pytest.raises(FileExistsError):
-            _io._move_noreplace(src_dir, dst)
+            _rename.move_noreplace(src_dir, dst)
         src_dir.rmdir()
         src_file = tmp_path / "src_file"
         src_file.write_text("ours")
         with pytest.raises(FileExistsError):
-            _io._move_noreplace(src_file, dst)
+            _rename.move_noreplace(src_file, dst)
         src_file.unlink()
         _io._remove(dst)
 
@@ -279,9 +279,11 @@ def test_the_commit_never_replaces(
 def test_overwrite_without_exchange_moves_the_old_aside(
     ds: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    real = _io._renameat2
+    real = _rename.renameat2
     monkeypatch.setattr(
-        _io, "_renameat2", lambda s, d, f: False if f == _io._RENAME_EXCHANGE else real(s, d, f)
+        _rename,
+        "renameat2",
+        lambda s, d, f: False if f == _rename.RENAME_EXCHANGE else real(s, d, f),
     )
     out = tmp_path / "out"
     assert run_cli("thin", ds, "--threshold", "3", "-o", out)[0] == 0
@@ -353,7 +355,7 @@ def test_disk_full_is_one_error_and_leaves_nothing(
     def full(*args: object, **kwargs: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(dataset_mod, "_write_parquet", full)
+    monkeypatch.setattr(dataset_mod, "write_parquet", full)
     before = snapshot(tmp_path)
     code, _, err = run_cli("thin", ds, "--threshold", "1", "-o", tmp_path / "out")
     assert code == 1

@@ -104,7 +104,7 @@ def test_write_part_refuses_a_name_that_differs_only_in_case(tmp_path: Path) -> 
 def test_write_part_refuses_a_case_clash_on_a_case_insensitive_filesystem(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import labeltools._io
+    import labeltools._rename
 
     rng = np.random.default_rng(1)
     write_part(tmp_path, "Run", make_frames(rng, 3, sequence="Run"), units="mm")
@@ -112,7 +112,7 @@ def test_write_part_refuses_a_case_clash_on_a_case_insensitive_filesystem(
     def exists(src: Path, dst: Path) -> None:  # what such a filesystem says for part-run
         raise FileExistsError(dst)
 
-    monkeypatch.setattr(labeltools._io, "_move_noreplace", exists)
+    monkeypatch.setattr(labeltools._rename, "move_noreplace", exists)
     with pytest.raises(OutputError, match="part-run.parquet would replace part-Run.parquet"):
         write_part(tmp_path, "run", make_frames(rng, 3, sequence="run"), units="mm")
     assert os.listdir(tmp_path / PARTS_DIR) == ["part-Run.parquet"]  # no temporary left

@@ -144,14 +144,14 @@ def test_good_geometry_needs_no_advice_but_a_tight_target_does(bad_plan: PlanRep
         pos_err_p95=0.2,
         target=0.05,
     )
-    advice = plan_report._advice(fine, None, 90.0)
+    advice = plan_report.plan_advice(fine, None, 90.0)
     assert len(advice) == 1 and "higher resolution" in advice[0] and "4.0x" in advice[0]
-    assert plan_report._advice(dataclasses.replace(fine, target=5.0), None, 90.0) == ()
+    assert plan_report.plan_advice(dataclasses.replace(fine, target=5.0), None, 90.0) == ()
     # Nothing in view at all: no size rule, but the arena and the error rules.
     blind = dataclasses.replace(
         fine, view=PlanView(math.nan, math.nan, 0.0, 0.0, "100% of the arena", (0, 1, 2, 3))
     )
-    texts = plan_report._advice(dataclasses.replace(blind, pos_err_p95=math.nan), None, 90.0)
+    texts = plan_report.plan_advice(dataclasses.replace(blind, pos_err_p95=math.nan), None, 90.0)
     assert "out of view" in texts[0] and "anchor(s) [0, 1, 2, 3]" in texts[1]
     assert "unknown (nothing tracked)" in texts[-1] and not any(" px (under" in t for t in texts)
 

@@ -181,7 +181,7 @@ def test_upsample_is_nearest_exact(s: int) -> None:
 
 def test_constant_border_warp_is_the_replicated_one() -> None:
     """Around the quiet zone (a uniform paper ring) both borders give the same bytes."""
-    src = P._MarkerSource("DICT_4X4_50", 7)
+    src = P.MarkerSource("DICT_4X4_50", 7)
     assert src.border == P.PAPER_LEVEL
     rng = np.random.default_rng(0)
     for _ in range(80):
@@ -212,22 +212,22 @@ def test_fast_paint_is_paint(s: int, pool: bool) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
     rng = np.random.default_rng(s)
-    src = P._MarkerSource("DICT_4X4_50", 3)
+    src = P.MarkerSource("DICT_4X4_50", 3)
     workers = ThreadPoolExecutor(1) if pool else None
     try:
         for trial in range(25):
             img = rng.integers(0, 256, (90, 120, 3), dtype=np.uint8)
-            rect = P._Rect(
+            rect = P.Rect(
                 int(rng.integers(0, 20)), int(rng.integers(0, 20)), 120, int(rng.integers(60, 90))
             )
             origin = (int(rng.integers(-50, 50)), int(rng.integers(-50, 50)))
             ref_img, fast_img = img.copy(), img.copy()
-            ref = P._Paint(ref_img, rect, s, origin=origin)
-            fast = P._FastPaint(fast_img, rect, s, origin=origin, pool=workers)
+            ref = P.Paint(ref_img, rect, s, origin=origin)
+            fast = P.FastPaint(fast_img, rect, s, origin=origin, pool=workers)
             centre = rng.uniform((0, 0), (130, 100)) + origin
             pts = centre + rng.uniform(-40, 40, (int(rng.integers(3, 9)), 2))
             cx, cy = (float(v) for v in centre)
-            a = P._src_to_plane(cx, cy, trial * 0.4, size=40.0, cells=src.cells, n_px=src.n)
+            a = P.src_to_plane(cx, cy, trial * 0.4, size=40.0, cells=src.cells, n_px=src.n)
             for paint in (ref, fast):
                 paint.polygon(pts, (10, 200, 30), hull=True)
                 paint.polygon(pts[:3] * 0.9 + centre * 0.1, (250, 5, 99))

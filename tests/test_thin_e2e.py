@@ -22,7 +22,7 @@ from labeltools.errors import InputError
 from labeltools.frames_arrow import card_counts, read_hashed
 from labeltools.schema import validate
 from labeltools.splits import assign_splits, split_dataset
-from labeltools.tables import _read_arrow
+from labeltools.tables import read_arrow
 from labeltools.thinning import thin_dataset
 from tests.factories.frames import make_frames, to_arrow
 
@@ -144,7 +144,7 @@ def test_missing_image_named_as_on_the_pandas_path(
 def test_read_hashed_matches_the_plain_read_and_fingerprint(sources: dict[str, Path]) -> None:
     path = sources["plain"] / "frames.parquet"
     table, fp = read_hashed(path)
-    plain = _read_arrow(path, kind="frames")
+    plain = read_arrow(path, kind="frames")
     assert table.schema.equals(plain.schema, check_metadata=True)
     assert table.to_pandas().equals(plain.to_pandas())  # (NaN poses: equal as NaN)
     assert fp.result() == fingerprint(sources["plain"]) == fingerprint(path)

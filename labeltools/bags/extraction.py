@@ -52,7 +52,7 @@ from labeltools.bags.images import (
     encode_raw,
     kept_as_is,
 )
-from labeltools.bags.matching import Match, _nearest, clean_poses, match_arrays
+from labeltools.bags.matching import Match, clean_poses, match_arrays, nearest_stamp_index
 from labeltools.bags.opening import Bag, Topic, check_decodable, open_bag
 from labeltools.bags.poses import (
     PoseCollector,
@@ -639,7 +639,7 @@ def _lookup_match(
     ok = np.asarray(r.valid, dtype=bool)
     rows = np.flatnonzero(ok)
     if pose_t.size:
-        near = pose_t[_nearest(pose_t, img_t[rows])]
+        near = pose_t[nearest_stamp_index(pose_t, img_t[rows])]
     else:  # a static chain: no pose stamps
         near = np.zeros(rows.size, dtype=np.int64)
     return Match(

@@ -148,7 +148,7 @@ def match_arrays(
         rows[by_row],
         np.asarray(res.xyz, dtype=np.float64)[sel],
         np.asarray(res.q, dtype=np.float64)[sel],
-        pose_t[_nearest(pose_t, ts[sel])],
+        pose_t[nearest_stamp_index(pose_t, ts[sel])],
         np.asarray(res.dt_ns, dtype=np.int64)[sel],
         dropped,
     )
@@ -163,7 +163,7 @@ _INTERP_REASONS = {
 }
 
 
-def _nearest(sorted_t: IntArray, query: IntArray) -> IntArray:
+def nearest_stamp_index(sorted_t: IntArray, query: IntArray) -> IntArray:
     i = np.searchsorted(sorted_t, query).clip(1, max(1, sorted_t.size - 1))
     if sorted_t.size == 1:
         return np.zeros(query.size, dtype=np.int64)

@@ -26,7 +26,7 @@ from labeltools.arena import AnchorSpec, ArenaSpec, CameraSpec, RobotSpec, load_
 from labeltools.errors import ParameterError, TrackingError
 from labeltools.rig import plan_report
 from labeltools.rig.plan_report import *  # noqa: F403  (re-exported: they were here first)
-from labeltools.rig.plan_report import PlanReport, PlanView, _advice
+from labeltools.rig.plan_report import PlanReport, PlanView, plan_advice
 
 if TYPE_CHECKING:
     from labeltools.synth.scene import SynthCamera
@@ -473,5 +473,5 @@ def plan_rig(
         warnings=tuple(warnings),
     )
     framing = _framing_focal(rig, options, height_mm) if focal is not None else None
-    advice = _advice(report, framing, spec.robot.size)
+    advice = plan_advice(report, framing, spec.robot.size)
     return replace(report, advice=advice, elapsed_s=time.perf_counter() - started)

@@ -224,7 +224,9 @@ class PlanReport:
 # ----------------------------------------------------------------------------- advice
 
 
-def _advice(report: PlanReport, framing_focal: float | None, robot_size: float) -> tuple[str, ...]:
+def plan_advice(
+    report: PlanReport, framing_focal: float | None, robot_size: float
+) -> tuple[str, ...]:
     """The advice rules of docs/rig.md, most important first; the last one says what to
     change first when the error is above the target."""
     o, v, u, p95 = report.options, report.view, report.units, report.pos_err_p95

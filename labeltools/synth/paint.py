@@ -1,5 +1,5 @@
 """Painting primitives of the overhead renderer: marker bitmaps, homographies, rectangles,
-the straightforward painter and its faster twin (:class:`_FastPaint`), scratch buffers and
+the straightforward painter and its faster twin (:class:`FastPaint`), scratch buffers and
 the inverse lens model. :mod:`labeltools.synth.renderer` composes them into frames; the
 tests hold the fast pieces to the plain ones.
 """
@@ -23,9 +23,9 @@ if TYPE_CHECKING:
 __all__ = ["BLUR_SIGMA", "FLICKER", "INK_LEVEL", "NOISE_SIGMA", "PAPER_LEVEL", "anchor_supersample"]
 
 #: Colours (BGR) of the robot's base (its shadowed sides), top plate and heading nose.
-_BASE_COLOR = (46, 48, 54)
-_PLATE_COLOR = (150, 92, 38)
-_NOSE_COLOR = (40, 200, 235)
+BASE_COLOR = (46, 48, 54)
+PLATE_COLOR = (150, 92, 38)
+NOSE_COLOR = (40, 200, 235)
 #: Grey levels of printed ink and paper before lighting gain and noise.
 INK_LEVEL = 28
 PAPER_LEVEL = 232
@@ -41,7 +41,7 @@ def anchor_supersample(supersample: int) -> int:
     return max(supersample, 8)
 
 
-class _MarkerSource:
+class MarkerSource:
     """A marker's cells (one pixel per cell, white quiet zone) and upsampled copies."""
 
     def __init__(self, dictionary: str, marker_id: int) -> None:
@@ -79,7 +79,7 @@ class _MarkerSource:
         return self._cache[-k]
 
 
-def _src_to_plane(
+def src_to_plane(
     x: float, y: float, yaw: float, *, size: float, cells: float, n_px: int
 ) -> FloatArray:
     """Affine map from marker-source pixel coordinates to world plane (x, y, 1).
@@ -100,12 +100,12 @@ def _to_hi(x0: int, y0: int, s: int) -> FloatArray:
     return np.array([[s, 0.0, s * (0.5 - x0) - 0.5], [0.0, s, s * (0.5 - y0) - 0.5], [0, 0, 1.0]])
 
 
-def _apply_h(h: FloatArray, pts: FloatArray) -> FloatArray:
+def apply_h(h: FloatArray, pts: FloatArray) -> FloatArray:
     p = np.column_stack([pts, np.ones(len(pts))]) @ h.T
     return np.asarray(p[:, :2] / p[:, 2:3], dtype=np.float64)
 
 
-def _homogeneous(pts: FloatArray, *extra: float) -> FloatArray:
+def homogeneous(pts: FloatArray, *extra: float) -> FloatArray:
     """``np.column_stack([pts, np.full(n, e) for e in extra, np.ones(n)])``, built directly."""
     n, d = pts.shape
     out = np.empty((n, d + len(extra) + 1))
@@ -117,20 +117,20 @@ def _homogeneous(pts: FloatArray, *extra: float) -> FloatArray:
 
 
 def _apply_h_fast(h: FloatArray, pts: FloatArray) -> FloatArray:
-    """:func:`_apply_h` with less overhead (the same product, so the same numbers)."""
-    p = _homogeneous(pts) @ h.T
+    """:func:`apply_h` with less overhead (the same product, so the same numbers)."""
+    p = homogeneous(pts) @ h.T
     return np.asarray(p[:, :2] / p[:, 2:3], dtype=np.float64)
 
 
 @dataclass(frozen=True)
-class _Rect:
+class Rect:
     x0: int
     y0: int
     x1: int
     y1: int
 
-    def grow(self, m: int, w: int, h: int) -> _Rect:
-        return _Rect(
+    def grow(self, m: int, w: int, h: int) -> Rect:
+        return Rect(
             max(0, self.x0 - m), max(0, self.y0 - m), min(w, self.x1 + m), min(h, self.y1 + m)
         )
 
@@ -139,7 +139,7 @@ class _Rect:
         return self.x1 <= self.x0 or self.y1 <= self.y0
 
     @classmethod
-    def around(cls, pts: FloatArray, w: int, h: int, margin: int = 2) -> _Rect:
+    def around(cls, pts: FloatArray, w: int, h: int, margin: int = 2) -> Rect:
         return cls(
             max(0, math.floor(float(pts[:, 0].min())) - margin),
             max(0, math.floor(float(pts[:, 1].min())) - margin),
@@ -148,7 +148,7 @@ class _Rect:
         )
 
     @classmethod
-    def around_fast(cls, pts: FloatArray, w: int, h: int, margin: int = 2) -> _Rect:
+    def around_fast(cls, pts: FloatArray, w: int, h: int, margin: int = 2) -> Rect:
         """:meth:`around` by two reductions instead of four."""
         (x0, y0), (x1, y1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
         return cls(
@@ -163,7 +163,7 @@ def _fill(cv2: Any, img: UInt8Array, pts: FloatArray, color: tuple[int, int, int
     cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], color, lineType=cv2.LINE_8, shift=4)
 
 
-class _Paint:
+class Paint:
     """Paint into ``rect`` of ``img`` at ``s`` x resolution, then box-filter it down.
 
     Drawing calls take image coordinates; ``img[0, 0]`` is pixel ``origin`` of the image
@@ -171,7 +171,7 @@ class _Paint:
     """
 
     def __init__(
-        self, img: UInt8Array, rect: _Rect, s: int, *, origin: tuple[int, int] = (0, 0)
+        self, img: UInt8Array, rect: Rect, s: int, *, origin: tuple[int, int] = (0, 0)
     ) -> None:
         import cv2
 
@@ -189,12 +189,12 @@ class _Paint:
     ) -> None:
         import cv2
 
-        p = _apply_h(self.to_hi, pts_px)
+        p = apply_h(self.to_hi, pts_px)
         if hull:
             p = cv2.convexHull(p.astype(np.float32)).reshape(-1, 2).astype(np.float64)
         _fill(cv2, self.hi, p, color)
 
-    def marker(self, src: _MarkerSource, cell_to_px: FloatArray) -> None:
+    def marker(self, src: MarkerSource, cell_to_px: FloatArray) -> None:
         """Draw ``src`` mapped by ``cell_to_px`` (cell coordinates -> image pixels, 3x3).
 
         The cells are upsampled so one source pixel is about one ROI pixel and warped
@@ -209,8 +209,8 @@ class _Paint:
         n = src.n
         m = self.to_hi @ cell_to_px
         quad = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]])
-        corners = _apply_h(m, quad)
-        box = _Rect.around(corners, self.hi.shape[1], self.hi.shape[0], margin=2)
+        corners = apply_h(m, quad)
+        box = Rect.around(corners, self.hi.shape[1], self.hi.shape[0], margin=2)
         if box.empty:
             return
         side = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
@@ -241,7 +241,7 @@ class _Paint:
         )
 
 
-class _Scratch:
+class Scratch:
     """Named scratch arrays reused frame after frame.
 
     Big short-lived temporaries are mapped fresh by malloc and page-faulted in every frame;
@@ -292,7 +292,7 @@ def _warp_grey(
     return np.asarray(res, dtype=np.uint8)
 
 
-def _upsample(roi: UInt8Array, s: int, scratch: _Scratch | None = None) -> UInt8Array:
+def _upsample(roi: UInt8Array, s: int, scratch: Scratch | None = None) -> UInt8Array:
     """``cv2.resize(roi, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST_EXACT)``, faster.
 
     At an integer scale both axes replicate pixels, so the rows are resized alone
@@ -303,7 +303,7 @@ def _upsample(roi: UInt8Array, s: int, scratch: _Scratch | None = None) -> UInt8
     h, w = roi.shape[:2]
     if s == 1:
         return roi.copy()
-    scratch = scratch or _Scratch()
+    scratch = scratch or Scratch()
     rows = scratch.get("rows", (h, w * s, 3))
     cv2.resize(roi, (w * s, h), dst=rows, interpolation=cv2.INTER_NEAREST_EXACT)
     hi = scratch.get("hi", (h, s, w * s, 3))
@@ -311,8 +311,8 @@ def _upsample(roi: UInt8Array, s: int, scratch: _Scratch | None = None) -> UInt8
     return hi.reshape(h * s, w * s, 3)
 
 
-class _FastPaint:
-    """:class:`_Paint` (same calls, same bytes) by cheaper steps.
+class FastPaint:
+    """:class:`Paint` (same calls, same bytes) by cheaper steps.
 
     Drawing calls are recorded and run by :meth:`done`, in order, so the marker warp
     (submitted to ``pool`` as soon as :meth:`marker` is called) runs while the main
@@ -320,24 +320,24 @@ class _FastPaint:
     (:func:`_upsample`); the marker, the same grey in all three channels, is warped as one
     channel and copied through its mask straight into the supersampled image; the box
     filter writes into ``img`` in place. ``tests/test_synth_render_speed.py`` checks the
-    bytes against :class:`_Paint`.
+    bytes against :class:`Paint`.
     """
 
     def __init__(
         self,
         img: UInt8Array,
-        rect: _Rect,
+        rect: Rect,
         s: int,
         *,
         origin: tuple[int, int] = (0, 0),
         pool: Executor | None = None,
-        scratch: _Scratch | None = None,
+        scratch: Scratch | None = None,
     ) -> None:
         self.img, self.rect, self.s = img, rect, s
         self.to_hi = _to_hi(rect.x0 + origin[0], rect.y0 + origin[1], s)
         self._hi_size = ((rect.x1 - rect.x0) * s, (rect.y1 - rect.y0) * s)
         self._pool = pool
-        self._scratch = scratch or _Scratch()
+        self._scratch = scratch or Scratch()
         self._steps: list[_Fill | _Stamp] = []
 
     def polygon(
@@ -350,13 +350,13 @@ class _FastPaint:
             p = cv2.convexHull(p.astype(np.float32)).reshape(-1, 2).astype(np.float64)
         self._steps.append(_Fill(np.round(p * 16).astype(np.int32), color))
 
-    def marker(self, src: _MarkerSource, cell_to_px: FloatArray) -> None:
+    def marker(self, src: MarkerSource, cell_to_px: FloatArray) -> None:
         import cv2
 
         n = src.n
         m = self.to_hi @ cell_to_px
         corners = _apply_h_fast(m, src.quad)
-        box = _Rect.around_fast(corners, *self._hi_size, margin=2)
+        box = Rect.around_fast(corners, *self._hi_size, margin=2)
         if box.empty:
             return
         side = float(np.mean(np.linalg.norm(corners - corners[[3, 0, 1, 2]], axis=1)))
@@ -404,7 +404,7 @@ class _FastPaint:
                 cv2.copyTo(bgr, step.mask, hi[b.y0 - dy : b.y1 - dy, b.x0 - dx : b.x1 - dx])
         cv2.resize(hi, (win.x1 - win.x0, win.y1 - win.y0), dst=low, interpolation=cv2.INTER_AREA)
 
-    def _window(self) -> _Rect:
+    def _window(self) -> Rect:
         """Blocks (low-resolution pixels of ``rect``) that hold every recorded step.
 
         The box of the vertices a pixel wider (fillPoly fills pixel centres inside the
@@ -416,10 +416,10 @@ class _FastPaint:
             for st in self._steps
         ] + [np.array([[st.box.x1, st.box.y1]]) for st in self._steps if isinstance(st, _Stamp)]
         if not corners:
-            return _Rect(0, 0, 0, 0)
+            return Rect(0, 0, 0, 0)
         allc = np.concatenate(corners)
         (x0, y0), (x1, y1) = allc.min(axis=0) - 1, allc.max(axis=0) + 2
-        return _Rect(
+        return Rect(
             max(0, int(x0) // s - 1),
             max(0, int(y0) // s - 1),
             min(w, -(-int(x1) // s) + 1),
@@ -429,7 +429,7 @@ class _FastPaint:
 
 @dataclass(frozen=True, eq=False)
 class _Fill:
-    """A recorded polygon fill of :class:`_FastPaint` (fixed point, 4 fractional bits)."""
+    """A recorded polygon fill of :class:`FastPaint` (fixed point, 4 fractional bits)."""
 
     pts: npt.NDArray[np.int32]
     color: tuple[int, int, int]
@@ -437,14 +437,14 @@ class _Fill:
 
 @dataclass(frozen=True, eq=False)
 class _Stamp:
-    """A recorded marker of :class:`_FastPaint`: its warp (or the job computing it)."""
+    """A recorded marker of :class:`FastPaint`: its warp (or the job computing it)."""
 
-    box: _Rect
+    box: Rect
     grey: Future[UInt8Array] | UInt8Array
     mask: UInt8Array
 
 
-class _Undistort:
+class Undistort:
     """Exact inverse of the radial model: output pixel -> undistorted canvas coordinates."""
 
     def __init__(self, camera: SynthCamera) -> None:

@@ -8,7 +8,7 @@ remapped through the exact inverse of the radial model. Sensor effects follow: m
 a per-frame lighting gain (flicker) and Gaussian noise.
 
 Per frame only the robot's region is painted, over backgrounds built once.
-``OverheadRenderer.render`` gets there by cheaper steps (:class:`_FastPaint`, worker
+``OverheadRenderer.render`` gets there by cheaper steps (:class:`FastPaint`, worker
 threads) that give byte for byte the frames of ``_render_reference``, the straightforward
 path kept beside it: ``tests/test_synth_render_speed.py`` holds them together and
 ``benchmarks/bench_synth.py`` times one against the other.
@@ -26,24 +26,24 @@ from labeltools._typing import FloatArray, UInt8Array
 from labeltools.arena import AnchorSpec, ArenaSpec, marker_corners
 from labeltools.errors import ParameterError
 from labeltools.synth.paint import (
-    _BASE_COLOR,
-    _NOSE_COLOR,
-    _PLATE_COLOR,
+    BASE_COLOR,
     BLUR_SIGMA,
     FLICKER,
     INK_LEVEL,
     NOISE_SIGMA,
+    NOSE_COLOR,
     PAPER_LEVEL,
-    _apply_h,
-    _FastPaint,
-    _homogeneous,
-    _MarkerSource,
-    _Paint,
-    _Rect,
-    _Scratch,
-    _src_to_plane,
-    _Undistort,
+    PLATE_COLOR,
+    FastPaint,
+    MarkerSource,
+    Paint,
+    Rect,
+    Scratch,
+    Undistort,
     anchor_supersample,
+    apply_h,
+    homogeneous,
+    src_to_plane,
 )
 from labeltools.synth.scene import (
     ROBOT_NOSE,
@@ -81,7 +81,7 @@ class _Background:
     """Scratch copy of ``canvas`` (restored after each frame)."""
 
 
-def _restore(bg: _Background, crect: _Rect) -> None:
+def _restore(bg: _Background, crect: Rect) -> None:
     """Put the canvas back into ``bg.work`` over ``crect`` (after painting there)."""
     bg.work[crect.y0 : crect.y1, crect.x0 : crect.x1] = bg.canvas[
         crect.y0 : crect.y1, crect.x0 : crect.x1
@@ -102,7 +102,7 @@ def _gain_and_noise(
 class _RobotShape:
     """The robot in canvas pixels: its box, plate top, foot, nose and marker homography."""
 
-    rect: _Rect
+    rect: Rect
     top: FloatArray
     bottom: FloatArray
     nose: FloatArray
@@ -147,7 +147,7 @@ class OverheadRenderer:
         self.width = int(camera.spec.image_width or 0)
         self.height = int(camera.spec.image_height or 0)
         k1, k2 = camera.distortion
-        self._undist = _Undistort(camera) if (k1 or k2) else None
+        self._undist = Undistort(camera) if (k1 or k2) else None
         if self._undist is not None:
             kc, csize = self._undist.camera_matrix, self._undist.size
         else:
@@ -156,12 +156,12 @@ class OverheadRenderer:
         self._proj = kc @ np.column_stack([camera.rotation, camera.translation])
         self._blur_sigma = blur_sigma
         self._blur_r = max(1, math.ceil(3 * blur_sigma)) if blur_sigma > 0 else 0
-        self._robot_src = _MarkerSource(arena.dictionary, arena.robot.id)
+        self._robot_src = MarkerSource(arena.dictionary, arena.robot.id)
 
         canvas = self._floor(rng)
         static_s = anchor_supersample(supersample)
         for a in arena.anchors:
-            src = _MarkerSource(arena.dictionary, a.id)
+            src = MarkerSource(arena.dictionary, a.id)
             self._paint_marker(canvas, src, (a.x, a.y, a.yaw), size=a.size, z=0.0, s=static_s)
         self._bg = {False: self._background(canvas)}
         self.occluded_anchor = occluded_anchor
@@ -185,7 +185,7 @@ class OverheadRenderer:
         )
         self._pool: Executor | None = None
         self._pool_pid = 0
-        self._scratch = _Scratch()
+        self._scratch = Scratch()
         self._robot_plane = camera.plane_homography(arena.robot.height, kc)
         self._last_region: tuple[tuple[bool, float, float, float], _Region | None] | None = None
 
@@ -208,7 +208,7 @@ class OverheadRenderer:
             ]
         )
         h_floor = self.camera.plane_homography(0.0, self._kc)
-        world = _apply_h(np.asarray(np.linalg.inv(h_floor), dtype=np.float64), border)
+        world = apply_h(np.asarray(np.linalg.inv(h_floor), dtype=np.float64), border)
         pad = 2000.0
         wx0 = max(-pad, float(world[:, 0].min()) - 50)
         wx1 = min(w + pad, float(world[:, 0].max()) + 50)
@@ -261,22 +261,22 @@ class OverheadRenderer:
     def _paint_marker(
         self,
         canvas: UInt8Array,
-        src: _MarkerSource,
+        src: MarkerSource,
         pose: tuple[float, float, float],
         *,
         size: float,
         z: float,
         s: int,
-        paint: _Paint | None = None,
+        paint: Paint | None = None,
     ) -> None:
         x, y, yaw = pose
-        a = _src_to_plane(x, y, yaw, size=size, cells=src.cells, n_px=src.n)
+        a = src_to_plane(x, y, yaw, size=size, cells=src.cells, n_px=src.n)
         to_px = self.camera.plane_homography(z, self._kc) @ a
         if paint is None:
             n = src.n
             quad = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]])
-            rect = _Rect.around(_apply_h(to_px, quad), *self._csize)
-            p = _Paint(canvas, rect, s)
+            rect = Rect.around(apply_h(to_px, quad), *self._csize)
+            p = Paint(canvas, rect, s)
             p.marker(src, to_px)
             p.done()
         else:
@@ -287,7 +287,7 @@ class OverheadRenderer:
         world = marker_corners(anchor.x + 3.0, anchor.y - 2.0, side, anchor.yaw + 0.21)
         inner = marker_corners(anchor.x + 3.0, anchor.y - 2.0, side - 8.0, anchor.yaw + 0.21)
         px = self._project_canvas(world)
-        p = _Paint(canvas, _Rect.around(px, *self._csize), s)
+        p = Paint(canvas, Rect.around(px, *self._csize), s)
         p.polygon(px, (104, 108, 110))
         p.polygon(self._project_canvas(inner), (126, 131, 134))
         p.done()
@@ -334,15 +334,15 @@ class OverheadRenderer:
         mx, my, m_yaw = marker_pose(self.arena.robot, x, y, yaw)
         return plate, 0.93 * (plate - (x, y)) + (x, y), nose, mx, my, m_yaw
 
-    def _paint_robot(self, paint: _Paint, x: float, y: float, yaw: float) -> None:
+    def _paint_robot(self, paint: Paint, x: float, y: float, yaw: float) -> None:
         z = self.arena.robot.height
         plate, foot, nose, mx, my, m_yaw = self._robot_world(x, y, yaw)
         top = self._project_canvas(np.column_stack([plate, np.full(len(plate), z)]))
         bottom = self._project_canvas(np.column_stack([foot, np.zeros(len(foot))]))
         if z > 0:
-            paint.polygon(np.vstack([top, bottom]), _BASE_COLOR, hull=True)
-        paint.polygon(top, _PLATE_COLOR)
-        paint.polygon(self._project_canvas(np.column_stack([nose, np.full(3, z)])), _NOSE_COLOR)
+            paint.polygon(np.vstack([top, bottom]), BASE_COLOR, hull=True)
+        paint.polygon(top, PLATE_COLOR)
+        paint.polygon(self._project_canvas(np.column_stack([nose, np.full(3, z)])), NOSE_COLOR)
         self._paint_marker(
             paint.img,
             self._robot_src,
@@ -360,29 +360,29 @@ class OverheadRenderer:
         """
         z = self.arena.robot.height
         plate, foot, nose, mx, my, m_yaw = self._robot_world(x, y, yaw)
-        top_h, bottom_h = _homogeneous(plate, z), _homogeneous(foot, 0.0)
+        top_h, bottom_h = homogeneous(plate, z), homogeneous(foot, 0.0)
         proj_t = self._proj.T
         both = np.vstack([top_h, bottom_h]) @ proj_t
-        top, bottom, tip = top_h @ proj_t, bottom_h @ proj_t, _homogeneous(nose, z) @ proj_t
+        top, bottom, tip = top_h @ proj_t, bottom_h @ proj_t, homogeneous(nose, z) @ proj_t
         src = self._robot_src
-        a = _src_to_plane(mx, my, m_yaw, size=self.arena.robot.size, cells=src.cells, n_px=src.n)
+        a = src_to_plane(mx, my, m_yaw, size=self.arena.robot.size, cells=src.cells, n_px=src.n)
         return _RobotShape(
-            rect=_Rect.around_fast(both[:, :2] / both[:, 2:3], *self._csize, margin=2),
+            rect=Rect.around_fast(both[:, :2] / both[:, 2:3], *self._csize, margin=2),
             top=top[:, :2] / top[:, 2:3],
             bottom=bottom[:, :2] / bottom[:, 2:3],
             nose=tip[:, :2] / tip[:, 2:3],
             marker=self._robot_plane @ a,
         )
 
-    def _paint_robot_fast(self, paint: _FastPaint, shape: _RobotShape) -> None:
+    def _paint_robot_fast(self, paint: FastPaint, shape: _RobotShape) -> None:
         """:meth:`_paint_robot` from a :meth:`_robot_shape`."""
         if self.arena.robot.height > 0:
-            paint.polygon(np.vstack([shape.top, shape.bottom]), _BASE_COLOR, hull=True)
-        paint.polygon(shape.top, _PLATE_COLOR)
-        paint.polygon(shape.nose, _NOSE_COLOR)
+            paint.polygon(np.vstack([shape.top, shape.bottom]), BASE_COLOR, hull=True)
+        paint.polygon(shape.top, PLATE_COLOR)
+        paint.polygon(shape.nose, NOSE_COLOR)
         paint.marker(self._robot_src, shape.marker)
 
-    def _robot_rect(self, x: float, y: float, yaw: float) -> _Rect:
+    def _robot_rect(self, x: float, y: float, yaw: float) -> Rect:
         z = self.arena.robot.height
         plate, foot, *_ = self._robot_world(x, y, yaw)
         pts = np.vstack(
@@ -391,7 +391,7 @@ class OverheadRenderer:
                 np.column_stack([foot, np.zeros(len(foot))]),
             ]
         )
-        return _Rect.around(self._project_canvas(pts), *self._csize, margin=2)
+        return Rect.around(self._project_canvas(pts), *self._csize, margin=2)
 
     def render(
         self,
@@ -411,7 +411,7 @@ class OverheadRenderer:
         The frame is byte for byte that of :meth:`_render_reference` (the straightforward
         path, kept as the oracle of the differential tests and the baseline of
         ``benchmarks/bench_synth.py``). It gets there with cheaper steps
-        (:class:`_FastPaint`), the robot's region reused while the robot stands still, and
+        (:class:`FastPaint`), the robot's region reused while the robot stands still, and
         two worker threads (OpenCV releases the GIL): one applies gain and noise to the
         background while the robot is painted, one warps its marker.
         """
@@ -476,7 +476,7 @@ class OverheadRenderer:
     def _paint_robot_region(
         self, bg: _Background, x: float, y: float, yaw: float, pool: Executor | None
     ) -> _Region | None:
-        """The robot part of :meth:`_render_reference`, through :class:`_FastPaint`."""
+        """The robot part of :meth:`_render_reference`, through :class:`FastPaint`."""
         w, h, r = self.width, self.height, self._blur_r
         shape = self._robot_shape(x, y, yaw)
         crect = shape.rect
@@ -485,8 +485,8 @@ class OverheadRenderer:
         if self._undist is None:
             e = crect.grow(2 * r, w, h)
             sharp = bg.sharp[e.y0 : e.y1, e.x0 : e.x1].copy()
-            whole = _Rect(0, 0, e.x1 - e.x0, e.y1 - e.y0)
-            paint = _FastPaint(
+            whole = Rect(0, 0, e.x1 - e.x0, e.y1 - e.y0)
+            paint = FastPaint(
                 sharp,
                 whole,
                 self.supersample,
@@ -498,7 +498,7 @@ class OverheadRenderer:
             paint.done()
         else:
             try:
-                paint = _FastPaint(
+                paint = FastPaint(
                     bg.work, crect, self.supersample, pool=pool, scratch=self._scratch
                 )
                 self._paint_robot_fast(paint, shape)
@@ -508,7 +508,7 @@ class OverheadRenderer:
                 _restore(bg, crect)
         return None if e.empty else self._blurred_region(sharp, e)
 
-    def _through_lens(self, work: UInt8Array, crect: _Rect) -> tuple[_Rect, UInt8Array]:
+    def _through_lens(self, work: UInt8Array, crect: Rect) -> tuple[Rect, UInt8Array]:
         """The output pixels that canvas ``crect`` of ``work`` reaches, grown by the blur's
         reach, and their sharp values (``work`` remapped through the lens)."""
         import cv2
@@ -524,7 +524,7 @@ class OverheadRenderer:
         )
         return e, np.asarray(sharp, dtype=np.uint8)
 
-    def _blurred_region(self, sharp: UInt8Array, e: _Rect) -> _Region:
+    def _blurred_region(self, sharp: UInt8Array, e: Rect) -> _Region:
         """``sharp`` (output pixels ``e``) blurred, less the border the blur cannot reach
         from inside ``e`` (none at the image's edges)."""
         w, h, r = self.width, self.height, self._blur_r
@@ -561,12 +561,12 @@ class OverheadRenderer:
             if self._undist is None:
                 e = crect.grow(2 * r, w, h)
                 sharp = bg.sharp[e.y0 : e.y1, e.x0 : e.x1].copy()
-                whole = _Rect(0, 0, e.x1 - e.x0, e.y1 - e.y0)
-                paint = _Paint(sharp, whole, self.supersample, origin=(e.x0, e.y0))
+                whole = Rect(0, 0, e.x1 - e.x0, e.y1 - e.y0)
+                paint = Paint(sharp, whole, self.supersample, origin=(e.x0, e.y0))
                 self._paint_robot(paint, x, y, yaw)
                 paint.done()
             else:
-                paint = _Paint(bg.work, crect, self.supersample)
+                paint = Paint(bg.work, crect, self.supersample)
                 self._paint_robot(paint, x, y, yaw)
                 paint.done()
                 e, sharp = self._through_lens(bg.work, crect)
@@ -586,7 +586,7 @@ class OverheadRenderer:
         out = cv2.addWeighted(frame, gain, noise, 1.0, -64.0, dtype=cv2.CV_8U)
         return np.asarray(out, dtype=np.uint8)
 
-    def _distorted_rect(self, crect: _Rect) -> _Rect:
+    def _distorted_rect(self, crect: Rect) -> Rect:
         assert self._undist is not None
         n = 24
         tx = np.linspace(crect.x0 - 0.5, crect.x1 - 0.5, n)
@@ -599,4 +599,4 @@ class OverheadRenderer:
                 np.column_stack([np.full(n, tx[-1]), ty]),
             ]
         )
-        return _Rect.around(self._undist.distort_canvas_points(border), self.width, self.height, 3)
+        return Rect.around(self._undist.distort_canvas_points(border), self.width, self.height, 3)

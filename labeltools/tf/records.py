@@ -89,30 +89,30 @@ class TfLookupError(InputError):
 # ----------------------------------------------------------------------------- helpers
 
 
-def _norm_frame(name: object) -> str:
+def normalise_frame(name: object) -> str:
     """A frame name without surrounding blanks and leading ``/`` (as tf2 does)."""
     return str(name).strip().lstrip("/")
 
 
-def _dur(ns: float) -> str:
+def duration_text(ns: float) -> str:
     """A duration for messages: ``12.5 ms``, ``3.20 s``."""
     if abs(ns) < 10e9:
         return f"{ns / 1e6:.1f} ms"
     return f"{ns / 1e9:.2f} s"
 
 
-def _listing(names: Sequence[str]) -> str:
+def listing_text(names: Sequence[str]) -> str:
     text = ", ".join(names[:_LIST_LIMIT])
     if len(names) > _LIST_LIMIT:
         text += f", ... ({len(names)} in all)"
     return text or "(none)"
 
 
-def _stamp_values(values: npt.ArrayLike, what: str) -> IntArray:
+def stamp_values(values: npt.ArrayLike, what: str) -> IntArray:
     return stamp_array(values, what, any_shape=True)
 
 
-def _gap_value(value: object, what: str) -> int | None:
+def gap_value(value: object, what: str) -> int | None:
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) <= 0:
@@ -120,7 +120,7 @@ def _gap_value(value: object, what: str) -> int | None:
     return int(value)
 
 
-def _unit_quats(q: FloatArray, tol: float, where: str, stamps: IntArray) -> FloatArray:
+def unit_quaternions(q: FloatArray, tol: float, where: str, stamps: IntArray) -> FloatArray:
     """Normalised, ``qw >= 0``; refuses norms beyond ``tol`` naming the first bad one."""
     n2 = np.sum(q * q, axis=-1)
     bad = np.flatnonzero(~(np.abs(n2 - 1.0) <= tol))
@@ -179,7 +179,7 @@ class TfEdge:
         name = f"TF edge {self.parent} -> {self.child}"
         if not self.parent or not self.child or self.parent == self.child:
             raise ParameterError(f"{name}: frames must be two different, non-empty names")
-        s = _stamp_values(self.stamps_ns, f"{name}: stamps_ns")
+        s = stamp_values(self.stamps_ns, f"{name}: stamps_ns")
         p = np.asarray(self.translations, dtype=np.float64)
         q = np.asarray(self.quaternions, dtype=np.float64)
         n = s.shape[0] if s.ndim == 1 else -1
@@ -198,7 +198,7 @@ class TfEdge:
         bad = np.flatnonzero(~(np.isfinite(p).all(axis=1) & np.isfinite(q).all(axis=1)))
         if bad.size:
             raise InputError(f"{name}: non-finite transform at stamp {int(s[bad[0]])} ns")
-        q = _unit_quats(q, QUAT_TOLERANCE, name, s)
+        q = unit_quaternions(q, QUAT_TOLERANCE, name, s)
         object.__setattr__(self, "stamps_ns", _readonly(s))
         object.__setattr__(self, "translations", _readonly(p))
         object.__setattr__(self, "quaternions", _readonly(q))

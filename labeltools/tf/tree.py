@@ -25,12 +25,12 @@ from labeltools.tf.records import (
     TfLookupError,
     TfReason,
     TfStep,
-    _dur,
-    _gap_value,
-    _listing,
-    _norm_frame,
-    _stamp_values,
-    _unit_quats,
+    duration_text,
+    gap_value,
+    listing_text,
+    normalise_frame,
+    stamp_values,
+    unit_quaternions,
 )
 
 __all__ = ["TfTree"]
@@ -189,7 +189,7 @@ class TfTree:
         tol = float(quat_tolerance)
         if not 0.0 <= tol < 1.0:
             raise ParameterError(f"quat_tolerance must be in [0, 1); got {quat_tolerance!r}")
-        s = _stamp_values(stamp_ns, "stamp_ns")
+        s = stamp_values(stamp_ns, "stamp_ns")
         par = np.asarray(parent, dtype=object).reshape(-1)
         chi = np.asarray(child, dtype=object).reshape(-1)
         p = np.asarray(translation, dtype=np.float64)
@@ -208,7 +208,7 @@ class TfTree:
             )
         # Frames: normalise each distinct name once, then work on integer ids.
         uniq, inv = np.unique(np.concatenate([par, chi]).astype(str), return_inverse=True)
-        normed = [_norm_frame(u) for u in uniq]
+        normed = [normalise_frame(u) for u in uniq]
         names = sorted(set(normed))
         index = {f: i for i, f in enumerate(names)}
         ids = np.array([index[x] for x in normed], dtype=np.int64)[inv.reshape(-1)]
@@ -252,11 +252,11 @@ class TfTree:
         Raises:
             TfLookupError: there is no such edge.
         """
-        key = (_norm_frame(parent), _norm_frame(child))
+        key = (normalise_frame(parent), normalise_frame(child))
         if key not in self._by_key:
             have = [f"{p} -> {c}" for p, c in sorted(self._by_key)]
             raise TfLookupError(
-                f"no TF edge {key[0]} -> {key[1]}; edges are: {_listing(have)}",
+                f"no TF edge {key[0]} -> {key[1]}; edges are: {listing_text(have)}",
                 kind="unknown-frame",
                 edge=key,
             )
@@ -350,7 +350,7 @@ class TfTree:
         """
         if missing not in ("raise", "nan"):
             raise ParameterError(f"missing must be 'raise' or 'nan'; got {missing!r}")
-        t = _stamp_values(t_ns, "t_ns")
+        t = stamp_values(t_ns, "t_ns")
         shape, flat = t.shape, t.reshape(-1)
         gaps = self._gaps(max_gap_ns, edge_max_gap_ns)
         target, source = self._known(target_frame), self._known(source_frame)
@@ -419,7 +419,7 @@ class TfTree:
             lines.append(f"connected: all {len(fs)} frames (any two can be looked up)")
         else:
             for root, fs in comps.items():
-                lines.append(f"connected: the {len(fs)} frames under {root}: {_listing(fs)}")
+                lines.append(f"connected: the {len(fs)} frames under {root}: {listing_text(fs)}")
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
@@ -434,14 +434,14 @@ class TfTree:
     # ------------------------------------------------------------------ internals
 
     def _known(self, frame: str) -> str:
-        f = _norm_frame(frame)
+        f = normalise_frame(frame)
         if f in self._parent or f in self._children:
             return f
         frames = self.frames
         close = difflib.get_close_matches(f, frames, n=1, cutoff=0.6)
         hint = f"did you mean {close[0]}? " if close else ""
         raise TfLookupError(
-            f"frame {f!r} is not in the TF tree; {hint}frames are: {_listing(frames)}",
+            f"frame {f!r} is not in the TF tree; {hint}frames are: {listing_text(frames)}",
             kind="unknown-frame",
         )
 
@@ -469,7 +469,7 @@ class TfTree:
     def _gaps(
         self, max_gap_ns: int | None, per_edge: Mapping[EdgeKey, int | None] | None
     ) -> dict[EdgeKey, int | None]:
-        default = _gap_value(max_gap_ns, "max_gap_ns")
+        default = gap_value(max_gap_ns, "max_gap_ns")
         out: dict[EdgeKey, int | None] = dict.fromkeys(self._by_key, default)
         for key, v in (per_edge or {}).items():
             try:
@@ -478,14 +478,14 @@ class TfTree:
                 raise ParameterError(
                     f"edge_max_gap_ns keys are (parent, child) pairs; got {key!r}"
                 ) from None
-            k = (_norm_frame(parent), _norm_frame(child))
+            k = (normalise_frame(parent), normalise_frame(child))
             if k not in self._by_key:
                 have = [f"({p!r}, {c!r})" for p, c in sorted(self._by_key)]
                 raise ParameterError(
                     f"edge_max_gap_ns names {k[0]} -> {k[1]}, which is not a TF edge; edges "
-                    f"are: {_listing(have)}"
+                    f"are: {listing_text(have)}"
                 )
-            out[k] = _gap_value(v, f"edge_max_gap_ns[{k!r}]")
+            out[k] = gap_value(v, f"edge_max_gap_ns[{k!r}]")
         return out
 
     def _not_connected(self, target: str, source: str) -> TfLookupError:
@@ -493,9 +493,9 @@ class TfTree:
         rt, rs = self.root_of(target), self.root_of(source)
         return TfLookupError(
             f"no TF chain between {target} and {source}: they are in different trees. "
-            f"{target} reaches the tree rooted at {rt}: {_listing(comps[rt])}; {source} "
-            f"reaches the tree rooted at {rs}: {_listing(comps[rs])}. The tree's roots are: "
-            f"{_listing(self.roots)}. An edge joining the two is missing (was /tf_static "
+            f"{target} reaches the tree rooted at {rt}: {listing_text(comps[rt])}; {source} "
+            f"reaches the tree rooted at {rs}: {listing_text(comps[rs])}. The tree's roots are: "
+            f"{listing_text(self.roots)}. An edge joining the two is missing (was /tf_static "
             "recorded? is the publisher of that transform running?)",
             kind="not-connected",
         )
@@ -522,13 +522,14 @@ class TfTree:
         gap_ns = None
         if r is TfReason.BEFORE_START:
             text = (
-                f"{head} does not cover t={ti} ns: {rng}, and t is {_dur(e.start_ns - ti)} "
+                f"{head} does not cover t={ti} ns: {rng}, and t is "
+                f"{duration_text(e.start_ns - ti)} "
                 f"before the first (nothing is extrapolated); {many}. Look up stamps in that "
                 f"range, {nan}"
             )
         elif r is TfReason.AFTER_END:
             text = (
-                f"{head} does not cover t={ti} ns: {rng}, and t is {_dur(ti - e.end_ns)} "
+                f"{head} does not cover t={ti} ns: {rng}, and t is {duration_text(ti - e.end_ns)} "
                 f"after the last (nothing is extrapolated); {many}. Look up stamps in that "
                 f"range, {nan}"
             )
@@ -537,7 +538,8 @@ class TfTree:
             gap_ns, limit = hi - lo, gaps[e.key]
             text = (
                 f"{head} has a gap at t={ti} ns: its transforms around it, at {lo} and {hi} "
-                f"ns, are {_dur(gap_ns)} apart, not under max_gap_ns={limit} ({_dur(limit or 0)});"
+                f"ns, are {duration_text(gap_ns)} apart, not under max_gap_ns={limit} "
+                f"({duration_text(limit or 0)});"
                 f" {many}. Raise max_gap_ns, or for this edge only edge_max_gap_ns="
                 f"{{({e.parent!r}, {e.child!r}): ...}}, {nan}"
             )
@@ -555,8 +557,9 @@ def _edge_text(e: TfEdge) -> str:
         text = f"dynamic, 1 transform at {e.start_ns} ns"
     else:
         text = (
-            f"{e.count} transforms over {_dur(e.end_ns - e.start_ns)}, {e.rate_hz:.1f} Hz, "
-            f"largest interval {_dur(e.max_interval_ns or 0)}"
+            f"{e.count} transforms over {duration_text(e.end_ns - e.start_ns)}, "
+            f"{e.rate_hz:.1f} Hz, "
+            f"largest interval {duration_text(e.max_interval_ns or 0)}"
         )
     extra = counted(
         (
@@ -602,7 +605,7 @@ def _edge_from_rows(
     rows = rows[fin]
     if rows.size == 0:
         raise InputError(f"{where}: all of its {dropped} transforms are non-finite")
-    qs = _unit_quats(q[rows], tol, where, s[rows])
+    qs = unit_quaternions(q[rows], tol, where, s[rows])
     if st[0]:
         last = rows.size - 1  # the latest static transform wins
         return TfEdge(
