@@ -29,6 +29,7 @@ runs a list of them on the executor :class:`ParallelOptions` chooses:
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import math
@@ -36,7 +37,8 @@ import multiprocessing
 import os
 import pickle
 import signal
-from collections.abc import Callable, Mapping, Sequence
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -488,12 +490,62 @@ def _tune_malloc() -> None:
     _worker["malloc"] = applied
 
 
+#: Dask workers sample the Python stack of every running task every 10 ms (their statistical
+#: profiler, ``distributed.worker.profile``). On labeltools' tasks, whose readers are Python
+#: loops, that cost a fifth of the CPU: 8 recordings through bag-extract on a LocalCluster of
+#: 2 workers took 24 s of worker CPU with it and 19-20 s without (the process pool: 17-19 s).
+#: It is paused while labeltools tasks run on a worker and started again after the last one.
+_profiler: dict[str, Any] = {"tasks": 0, "was_running": False}
+_profiler_lock = threading.Lock()
+
+
+def _worker_profiler() -> tuple[Any, Any] | None:
+    """(the profile callback, the worker's event loop) of the Dask worker running this
+    task, or None (not on a Dask worker, or its profiler is off in its config)."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    callback = getattr(worker, "periodic_callbacks", {}).get("profile")
+    return None if callback is None else (callback, worker.loop)
+
+
+@contextlib.contextmanager
+def _profiler_paused() -> Iterator[None]:
+    """Pause the worker's statistical profiler around a task (see :data:`_profiler`).
+
+    Tornado's callbacks belong to the worker's event loop: they are stopped and started
+    from there (``add_callback`` is the thread-safe way in), so the last samples may still
+    be taken just after the task starts.
+    """
+    found = _worker_profiler()
+    if found is None:
+        yield
+        return
+    callback, loop = found
+    with _profiler_lock:
+        _profiler["tasks"] += 1
+        if _profiler["tasks"] == 1:
+            _profiler["was_running"] = bool(callback.is_running())
+            loop.add_callback(callback.stop)
+    try:
+        yield
+    finally:
+        with _profiler_lock:
+            _profiler["tasks"] -= 1
+            if _profiler["tasks"] == 0 and _profiler["was_running"]:
+                loop.add_callback(callback.start)
+
+
 def _dask_call(
     index: int, fn: Callable[..., Any], args: tuple[Any, ...], kwargs: Mapping[str, Any]
 ) -> Any:
     _tune_malloc()
     os.environ["LABELTOOLS_PROGRESS"] = "none"
-    return _guarded_call(fn, args, kwargs)
+    with _profiler_paused():
+        return _guarded_call(fn, args, kwargs)
 
 
 def _dask_error(run: _Run[R], index: int, exc: BaseException) -> BaseException:

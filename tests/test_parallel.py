@@ -265,6 +265,44 @@ def test_malloc_trimming_is_restored_in_dask_tasks(dask_address: str) -> None:
     assert serial[0].result is not None and serial[0].result["malloc"] is None
 
 
+def profiler_state() -> bool | None:
+    """Whether the Dask worker's statistical profiler runs during this task (None: no
+    profiler here). Waits a little: the pause is handed to the worker's event loop."""
+    time.sleep(0.3)
+    found = _parallel._worker_profiler()
+    return None if found is None else bool(found[0].is_running())
+
+
+def _profilers_running(address: str) -> dict[str, bool]:
+    import distributed
+
+    def running(dask_worker: Any) -> bool:
+        return bool(dask_worker.periodic_callbacks["profile"].is_running())
+
+    with distributed.Client(address, set_as_default=False) as client:
+        for _ in range(50):
+            states: dict[str, bool] = client.run(running)
+            if all(states.values()):
+                break
+            time.sleep(0.1)
+    return states
+
+
+def test_the_dask_profiler_is_paused_while_labeltools_tasks_run(dask_address: str) -> None:
+    """Dask's 10 ms stack sampling costs a fifth of the CPU of labeltools' tasks: it is
+    off while they run and on again afterwards."""
+    assert all(_profilers_running(dask_address).values())
+    outcomes = run_tasks(
+        profiler_state,
+        [Task(f"t{i}") for i in range(4)],
+        options=ParallelOptions(cluster=dask_address),
+    )
+    assert [o.result for o in outcomes] == [False] * 4
+    assert all(_profilers_running(dask_address).values())
+    here = run_tasks(profiler_state, [Task("here")], options=ParallelOptions())
+    assert here[0].result is None  # not on a Dask worker: nothing to pause
+
+
 def test_a_scheduler_without_workers_fails_within_the_timeout() -> None:
     distributed = pytest.importorskip(
         "distributed", reason="the cluster extra (distributed) is not installed"
