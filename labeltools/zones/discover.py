@@ -42,6 +42,7 @@ from labeltools.zones.discover_records import (
     RoomDiscovery,
     RoomRaster,
 )
+from labeltools.zones.kernel import principal_axis
 
 if TYPE_CHECKING:
     from typing import Unpack
@@ -506,7 +507,7 @@ def _result(
     m = len(regions)
     centres = np.array([reg.centre for reg in regions], dtype=np.float64)
     weights = np.array([reg.cells * reg.cell**2 for reg in regions], dtype=np.float64)
-    axis = _principal_axis(centres, weights)
+    axis = principal_axis(centres, weights)
     along = centres @ np.asarray(axis)
     across = centres @ np.array([-axis[1], axis[0]])
     order = np.lexsort((np.arange(m), across, along))
@@ -575,21 +576,6 @@ def _doors(room: npt.NDArray[np.int32], raster: _Raster) -> list[Door]:
                 )
             )
     return doors
-
-
-def _principal_axis(xy: FloatArray, w: FloatArray) -> tuple[float, float]:
-    """Weighted principal axis, pointing along +x (or +y for a mostly-y axis)."""
-    if len(xy) < 2:
-        return (1.0, 0.0)
-    mean = np.average(xy, axis=0, weights=w)
-    d = xy - mean
-    cov = (d * w[:, None]).T @ d / w.sum()
-    vals, vecs = np.linalg.eigh(cov)
-    u = vecs[:, int(np.argmax(vals))]
-    j = 0 if abs(u[0]) >= abs(u[1]) else 1
-    if u[j] < 0:
-        u = -u
-    return (float(u[0]), float(u[1]))
 
 
 def _one_room(

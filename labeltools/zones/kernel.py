@@ -432,6 +432,13 @@ def _direction(axis: Axis | None, xy: FloatArray, w: FloatArray) -> tuple[float,
         return (1.0, 0.0)
     if axis == "y":
         return (0.0, 1.0)
+    return principal_axis(xy, w)
+
+
+def principal_axis(xy: FloatArray, w: FloatArray) -> tuple[float, float]:
+    """Unit vector of the weighted principal axis of points ``xy`` (n, 2) with weights
+    ``w``, with a fixed sign: along +x for a mostly-x axis, else along +y; (1, 0) for
+    fewer than two points."""
     if len(xy) < 2:
         return (1.0, 0.0)
     mean = np.average(xy, axis=0, weights=w)
@@ -439,7 +446,6 @@ def _direction(axis: Axis | None, xy: FloatArray, w: FloatArray) -> tuple[float,
     cov = (d * w[:, None]).T @ d / w.sum()
     vals, vecs = np.linalg.eigh(cov)
     u = vecs[:, int(np.argmax(vals))]
-    # A fixed sign: point along +x for a mostly-x axis, else along +y.
     j = 0 if abs(u[0]) >= abs(u[1]) else 1
     if u[j] < 0:
         u = -u
