@@ -6,8 +6,11 @@ camera 5-9 ms behind the first (576,000 messages). Cases:
 
 * batch: two topics, unbounded queues (C++: a queue of 1000, which never fills here).
 * bounded queue 10: ``queue_size=10`` on both sides (certified two-topic path).
-* bounded queue 3: ``queue_size=3``, where the bound binds (the event reference runs).
+* bounded queue 3: ``queue_size=3``, where the bound binds almost everywhere (the
+  two-topic window walk).
 * three topics: unbounded (the N-topic sweep; C++: queue 1000).
+* three topics, bounded queue 10 (the sweep, proved not to bind) and 3 (the N-topic
+  window walk).
 
 The baseline is ``/work/shared/tools/approx_cpp`` (the unmodified ros2/message_filters
 headers with stub time types): its ``build.sh`` builds the two-topic driver into a
@@ -141,7 +144,7 @@ class Case:
     label: str
     topics: int
     queue_size: int | None
-    repeat: int  # Python repeats per round (the event reference is slow: 1)
+    repeat: int  # Python repeats per round
 
 
 def run_cpp(
@@ -180,8 +183,10 @@ def main() -> None:
     cases = [
         Case("batch (2 topics, unbounded)", 2, None, 5),
         Case("bounded queue 10", 2, 10, 5),
-        Case("bounded queue 3 (event reference)", 2, 3, 1),
+        Case("bounded queue 3", 2, 3, 3),
         Case("3 topics, unbounded", 3, None, 3),
+        Case("3 topics, bounded queue 10", 3, 10, 3),
+        Case("3 topics, bounded queue 3", 3, 3, 1),
     ]
     cases = [c for c in cases if args.only in c.label]
     with tempfile.TemporaryDirectory(prefix="bench_approx_cpp.") as tmp:

@@ -514,7 +514,7 @@ def test_bounded_queue_takes_the_fast_path_on_realistic_streams(
     assert approximate_time([img, odo], flush=True, queue_size=1).tolist() == want[1]
     monkeypatch.setattr(approximate, "run_reference", lambda *a, **k: pytest.fail("slow path"))
     assert approximate_time([img, odo], flush=True, queue_size=10).tolist() == want[10]
-    monkeypatch.setattr(approximate, "_reference_stretch", lambda *a, **k: pytest.fail("ref"))
+    monkeypatch.setattr(approximate, "_window_stretch", lambda *a, **k: pytest.fail("ref"))
     with pytest.raises(pytest.fail.Exception, match="ref"):
         approximate_time([img, odo], queue_size=1)  # the bound binds: not certified
 
@@ -530,22 +530,22 @@ def test_queue_bound_certificate_counts_the_flush_message() -> None:
         assert got == reference([a, b], flush=True, queue_size=q)
 
 
-def test_bounded_queue_cuts_between_closed_form_and_reference(
+def test_bounded_queue_cuts_between_closed_form_and_window_walk(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Regular streams with a few bursts: the queue bound binds only at the bursts, so the
-    reference must run there and only there, and the parts must join up exactly."""
+    window walk must run there and only there, and the parts must join up exactly."""
     rng = np.random.default_rng(8)
     stretches: list[int] = []
-    real = approximate._reference_stretch
+    real = approximate._window_stretch
 
     def counting(*args: object, **kwargs: object) -> object:
         sets, cut = real(*args, **kwargs)  # type: ignore[arg-type]
         stretches.append(-1 if cut is None else sum(cut))
         return sets, cut
 
-    monkeypatch.setattr(approximate, "_reference_stretch", counting)
-    by_reference = total = 0
+    monkeypatch.setattr(approximate, "_window_stretch", counting)
+    by_walk = total = 0
     for case in range(16):
         n = 1200
         a = np.sort(np.arange(n) * 10 + rng.integers(-3, 4, n))
@@ -561,9 +561,9 @@ def test_bounded_queue_cuts_between_closed_form_and_reference(
         got = approximate_time([a, b], flush=flush, **opts)  # type: ignore[arg-type]
         assert got.tolist() == reference([a.tolist(), b.tolist()], flush=flush, **opts)
         assert stretches  # the bound binds somewhere
-        by_reference += sum(v for v in stretches if v > 0)
+        by_walk += sum(v for v in stretches if v > 0)
         total += a.size + b.size
-    assert by_reference < total // 2  # and most of the input went the closed-form way
+    assert by_walk < total // 2  # and most of the input went the closed-form way
 
 
 def test_reference_cut_points() -> None:
@@ -681,7 +681,8 @@ def test_sweep_on_realistic_streams(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_sweep_is_not_used_where_it_does_not_apply(monkeypatch: pytest.MonkeyPatch) -> None:
-    # Bounded queues and violated lower bounds go through the reference.
+    # Bounded queues take the certified sweep or the window walk, violated lower bounds
+    # the reference: never the unbounded sweep.
     stamps = [[0, 1, 10], [5], [6]]
     monkeypatch.setattr(approximate, "sweep", lambda *a, **k: pytest.fail("sweep"))
     for opts in ({"queue_size": 1}, {"lower_bounds_ns": [4, 0, 0]}):

@@ -5,9 +5,13 @@ fed one message at a time. :func:`approximate_time` matches whole streams, throu
 that return exactly what the reference returns (they are tested against each other) where
 they apply (:func:`fast_path_applies`): two topics take the closed form of
 :mod:`labeltools.sync.approximate_batch` (with a bounded queue, wherever the bound is
-proved not to bind, and the reference around the places where it may); more topics with
-unbounded queues take the sweep of :mod:`labeltools.sync.approximate_sweep`. Every other
-case runs the reference itself (:func:`run_reference`).
+proved not to bind, and the window walk of :mod:`labeltools.sync.approximate_bounded`
+around the places where it may, or everywhere where it binds densely); more topics take
+the sweep of :mod:`labeltools.sync.approximate_sweep` (with a bounded queue, likewise:
+the sweep where the bound is proved not to bind, the N-topic window walk around the
+places where it may, or everywhere where it binds densely). Inputs the paths do not
+cover (violated lower bounds, spans near the int64 range) run the reference itself
+(:func:`run_reference`).
 
 All times are int64 nanoseconds and all arithmetic on them is exact integer arithmetic.
 """
@@ -29,10 +33,15 @@ from labeltools.sync.approximate_batch import (
     TwoTopics,
     first_overflow,
     last_cut,
+    overflow_share,
     queue_bound_holds,
     two_topics,
 )
-from labeltools.sync.approximate_sweep import sweep
+from labeltools.sync.approximate_bounded import bounded, bounded_pair
+from labeltools.sync.approximate_sweep import first_overflow as sweep_first_overflow
+from labeltools.sync.approximate_sweep import last_cut as sweep_last_cut
+from labeltools.sync.approximate_sweep import overflow_share as sweep_overflow_share
+from labeltools.sync.approximate_sweep import sweep, unbounded
 from labeltools.sync.stamps import (
     INT64_MAX,
     INT64_MIN,
@@ -490,12 +499,13 @@ def approximate_time(
 
     Two topics go through a specialised path (vectorised precomputation, then one short
     step per run of consecutive sets with the same pivot topic); with a ``queue_size``,
-    it is used where the queues provably never exceed it, and the event implementation
-    runs around the places where they may. More topics with ``queue_size=None`` go
-    through an offline sweep. Both return exactly what the event implementation returns;
-    every other case (more topics with a bounded queue, violated lower bounds) runs the
-    event implementation itself. To reproduce a live system's arrival order, which
-    matters with a bounded queue, feed :class:`ApproximateTime` directly.
+    it is used where the queues provably never exceed it, and a walk over the queues as
+    index windows runs around the places where they may (or on the whole input, where
+    the bound binds densely). More topics go through an offline sweep, with a
+    ``queue_size`` in the same way. All of them return exactly what the event
+    implementation returns; inputs with violated lower bounds run the event
+    implementation itself. To reproduce a live system's arrival order, which matters
+    with a bounded queue, feed :class:`ApproximateTime` directly.
 
     Args:
         stamps_per_topic: one 1-D integer array of stamps (ns) per topic, each
@@ -530,11 +540,19 @@ def approximate_time(
         _check_sorted(s, t)
     if any(s.size == 0 for s in topics):
         return np.zeros((0, n), dtype=np.int64)  # a set needs a message of every topic
-    if n == 2 and fast_path_applies(topics, ref._lower):
+    if not fast_path_applies(topics, ref._lower):
+        return run_reference(ref, topics, flush=flush)
+    k = (ref._k_num, ref._k_den)
+    if n == 2 and queue_size is not None and _bound_binds_densely(topics, ref, queue_size):
+        sets, _ = _window_stretch(
+            topics[0], topics[1], ref=ref, qs=queue_size, least=-1, flush=flush
+        )
+        return sets
+    if n == 2:
         res = two_topics(
             topics[0],
             topics[1],
-            k=(ref._k_num, ref._k_den),
+            k=k,
             max_interval=ref._max_interval,
             lower=(ref._lower[0], ref._lower[1]),
             flush=flush,
@@ -544,15 +562,31 @@ def approximate_time(
         return _bounded_pair(
             topics[0], topics[1], ref=ref, queue_size=queue_size, first=res, flush=flush
         )
-    elif queue_size is None and fast_path_applies(topics, ref._lower):
-        return sweep(
-            topics,
-            k=(ref._k_num, ref._k_den),
-            max_interval=ref._max_interval,
-            lower=ref._lower,
-            flush=flush,
-        )
-    return run_reference(ref, topics, flush=flush)
+    if queue_size is None:
+        return sweep(topics, k=k, max_interval=ref._max_interval, lower=ref._lower, flush=flush)
+    return _bounded_many(topics, ref=ref, queue_size=queue_size, flush=flush)
+
+
+def _bound_binds_densely(topics: Sequence[IntArray], ref: ApproximateTime, queue_size: int) -> bool:
+    """Whether the queue bound may bind after more than 1% of the arrivals in the first
+    half of a prefix of the input (:func:`overflow_share` on the closed form of its first
+    1/64). If so, cutting between the closed form and the window walk cannot pay, and the
+    walk takes the whole input; either way the result is the same."""
+    a, b = topics
+    n = max(256, (a.size + b.size) // 128)
+    if a.size + b.size <= 4 * n:
+        return True  # too short for cutting to pay
+    t = min(int(a[min(n, a.size) - 1]), int(b[min(n, b.size) - 1]))
+    pa, pb = a[: np.searchsorted(a, t, side="right")], b[: np.searchsorted(b, t, side="right")]
+    res = two_topics(
+        pa,
+        pb,
+        k=(ref._k_num, ref._k_den),
+        max_interval=ref._max_interval,
+        lower=(ref._lower[0], ref._lower[1]),
+        flush=False,
+    )
+    return overflow_share(res, queue_size, before=(pa.size + pb.size) // 2) > 0.01
 
 
 def _bounded_pair(
@@ -565,15 +599,18 @@ def _bounded_pair(
     flush: bool,
 ) -> IntArray:
     """Two topics with a bounded queue: the unbounded closed form wherever the bound is
-    proved not to bind (:func:`first_overflow`), the reference around the places where it
-    may.
+    proved not to bind (:func:`first_overflow`), the window walk
+    (:func:`~labeltools.sync.approximate_bounded.bounded_pair`) around the places where
+    it may.
 
     The input is cut where a new policy fed the rest would publish what the single run
-    publishes (:func:`last_cut` on the closed-form side, :meth:`ApproximateTime._cut` on
-    the reference side); each part is matched by a new policy with ``ref``'s options.
-    ``first``: the closed form on the whole input.
+    publishes (:func:`last_cut` on the closed-form side, the walk's own cut on the other,
+    as :meth:`ApproximateTime._cut`); each part is matched as if by a new policy with
+    ``ref``'s options. ``first``: the closed form on the whole input.
     """
     qs = queue_size
+    k = (ref._k_num, ref._k_den)
+    lower = (ref._lower[0], ref._lower[1])
     parts: list[IntArray] = []
     i0 = j0 = 0
     res: TwoTopics | None = first
@@ -581,14 +618,7 @@ def _bounded_pair(
     while i0 < a.size and j0 < b.size:
         sa, sb = a[i0:], b[j0:]
         if res is None:
-            res = two_topics(
-                sa,
-                sb,
-                k=(ref._k_num, ref._k_den),
-                max_interval=ref._max_interval,
-                lower=(ref._lower[0], ref._lower[1]),
-                flush=flush,
-            )
+            res = two_topics(sa, sb, k=k, max_interval=ref._max_interval, lower=lower, flush=flush)
         over = first_overflow(res, qs, flush=flush)
         if over is None:
             parts.append(res.sets + np.array([i0, j0]))
@@ -599,60 +629,95 @@ def _bounded_pair(
             parts.append(res.sets[: s + 1] + np.array([i0, j0]))
             i0, j0, over, progress = i0 + x + 1, j0 + y + 1, over - x - y - 2, x + y + 2
         res = None
-        # The reference runs past the possible overflow, and longer while cutting keeps
-        # failing (a closed-form attempt costs about as much as the reference on 1/64 of
-        # the rest); where the bound binds densely cutting cannot pay, so after three
-        # attempts in a row that got nowhere the reference takes the rest.
-        cost = (sa.size + sb.size) // 64
+        # The walk runs past the possible overflow, and longer while cutting keeps failing
+        # (a closed-form attempt costs about as much as the walk on 1/4 of the rest);
+        # where the bound binds densely cutting cannot pay, so after two attempts in a
+        # row that got nowhere the walk takes the rest.
+        cost = (sa.size + sb.size) // 4
         patience = 0 if progress > cost else patience + 1
         least = max(over, 0) + 1 + (max(cost, 256) << patience)
-        if patience > 2:
-            least = a.size + b.size
-        fresh = ApproximateTime(
-            2,
-            queue_size=qs,
-            age_penalty=ref._age_penalty,
-            max_interval_ns=ref._max_interval,
-            lower_bounds_ns=ref._lower,
-        )
-        sets, cut = _reference_stretch(fresh, a[i0:], b[j0:], least=least, flush=flush)
+        if patience > 1:
+            least = -1
+        sets, cut = _window_stretch(a[i0:], b[j0:], ref=ref, qs=qs, least=least, flush=flush)
         parts.append(sets + np.array([i0, j0]))
         if cut is None:
-            break  # the reference reached the end of input
+            break  # the walk reached the end of input
         i0, j0 = i0 + cut[0], j0 + cut[1]
     parts = [p for p in parts if p.size]
     return np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
 
 
-def _reference_stretch(
-    ref: ApproximateTime, a: IntArray, b: IntArray, *, least: int, flush: bool
-) -> tuple[IntArray, tuple[int, ...] | None]:
-    """Feed ``a`` and ``b`` to ``ref`` in stamp order until, after at least ``least``
-    messages, a new instance could take over (:meth:`ApproximateTime._cut`), or to the
-    end (then flushed if ``flush``). Returns the sets and the cut (None: the end)."""
-    stamps = np.concatenate([a, b])
-    order = np.argsort(stamps, kind="stable")  # ties: topic 0 first
-    out: list[tuple[int, ...]] = []
-    add = ref._add
-    fed = 0
-    block = max(least, 1024)
-    while fed < order.size:
-        chunk = order[fed : fed + block]
-        for k, s in zip(chunk.tolist(), stamps[chunk].tolist(), strict=True):
-            out.extend(add(int(k >= a.size), s))
-            fed += 1
-            if fed >= least and (cut := ref._cut()) is not None:
-                return _as_sets(out, 2), cut
-        block = 4096
-    if flush:
-        out.extend(ref.flush())
-    return _as_sets(out, 2), None
+def _bounded_many(
+    topics: Sequence[IntArray], *, ref: ApproximateTime, queue_size: int, flush: bool
+) -> IntArray:
+    """More topics with a bounded queue: the sweep wherever the bound is proved not to
+    bind (:func:`~labeltools.sync.approximate_sweep.first_overflow`), the N-topic window
+    walk around the places where it may, as :func:`_bounded_pair` does for two; where a
+    probe on the first 1/64 of the input finds the bound binding densely, the walk takes
+    everything."""
+    qs, n = queue_size, len(topics)
+    k, mi, lower = (ref._k_num, ref._k_den), ref._max_interval, ref._lower
+    size = max(256, sum(t.size for t in topics) // (64 * n))
+    if any(t.size <= 2 * size for t in topics):
+        dense = True  # too short for cutting to pay
+    else:
+        cut = min(int(t[size - 1]) for t in topics)
+        head = [t[: np.searchsorted(t, cut, side="right")] for t in topics]
+        probe = unbounded(head, k=k, max_interval=mi, lower=lower, flush=False)
+        dense = sweep_overflow_share(probe, qs, before=probe.real // 2) > 0.01
+    parts: list[IntArray] = []
+    at = np.zeros(n, dtype=np.int64)
+    rest, patience = list(topics), 0
+    while not dense and all(t.size for t in rest):
+        run = unbounded(rest, k=k, max_interval=mi, lower=lower, flush=flush)
+        over = sweep_first_overflow(run, qs)
+        if over is None:
+            parts.append(run.real_sets + at)
+            return np.concatenate(parts)
+        progress = 0
+        if (s := sweep_last_cut(run, over)) is not None:
+            parts.append(run.sets[: s + 1] + at)
+            step = run.sets[s] + 1
+            at, progress = at + step, int(step.sum())
+            over -= progress
+            rest = [t[x:] for t, x in zip(rest, step.tolist(), strict=True)]
+        # As in _bounded_pair: the walk runs past the possible overflow, longer while
+        # cutting keeps failing (a sweep costs about as much as the walk on 1/32 of the
+        # rest), and takes the rest after three attempts in a row that got nowhere.
+        cost = run.real // 32
+        patience = 0 if progress > cost else patience + 1
+        least = max(over, 0) + 1 + (max(cost, 256) << patience) if patience < 3 else -1
+        sets, walked = bounded(
+            rest, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush, least=least
+        )
+        parts.append(sets + at)
+        if walked is None:
+            break  # the walk reached the end of input
+        at += walked
+        rest = [t[x:] for t, x in zip(rest, walked, strict=True)]
+    if dense:
+        sets, _ = bounded(topics, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush)
+        parts.append(sets)
+    parts = [p for p in parts if p.size]
+    return np.concatenate(parts) if parts else np.zeros((0, n), dtype=np.int64)
 
 
-def _as_sets(out: list[tuple[int, ...]], n: int) -> IntArray:
-    if not out:
-        return np.zeros((0, n), dtype=np.int64)
-    return np.array(out, dtype=np.int64).reshape(-1, n)
+def _window_stretch(
+    a: IntArray, b: IntArray, *, ref: ApproximateTime, qs: int, least: int, flush: bool
+) -> tuple[IntArray, tuple[int, int] | None]:
+    """The window walk with ``ref``'s options from the start of ``a`` and ``b`` until,
+    after at least ``least`` messages (-1: never), a new policy could take over; or to
+    the end (then flushed if ``flush``). Returns the sets and the cut (None: the end)."""
+    return bounded_pair(
+        a,
+        b,
+        queue_size=qs,
+        k=(ref._k_num, ref._k_den),
+        max_interval=ref._max_interval,
+        lower=(ref._lower[0], ref._lower[1]),
+        flush=flush,
+        least=least,
+    )
 
 
 def run_reference(ref: ApproximateTime, topics: Sequence[IntArray], *, flush: bool) -> IntArray:

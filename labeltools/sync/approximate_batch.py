@@ -17,7 +17,15 @@ import numpy as np
 
 from labeltools._typing import BoolArray, IntArray
 
-__all__ = ["TwoTopics", "first_overflow", "last_cut", "queue_bound_holds", "two_topics"]
+__all__ = [
+    "TwoTopics",
+    "first_overflow",
+    "last_cut",
+    "overflow_share",
+    "queue_bound_holds",
+    "scaled_less",
+    "two_topics",
+]
 
 #: Stands for "never" among arrival positions (no deciding message in the input).
 _NEVER: Final = np.iinfo(np.int64).max
@@ -25,7 +33,7 @@ _NEVER: Final = np.iinfo(np.int64).max
 _Seq: TypeAlias = "list[int] | IntArray"
 
 
-def _scaled_less(d1: IntArray, d2: IntArray, k: tuple[int, int]) -> BoolArray:
+def scaled_less(d1: IntArray, d2: IntArray, k: tuple[int, int]) -> BoolArray:
     """Elementwise ``d1 * k < d2`` exactly, for int64 ``d1 >= 0`` (others: unspecified).
 
     For ``d1 >= 0`` this equals ROS 2's ``trunc(d1 * k) < d2``, since ``d2`` is an integer.
@@ -42,7 +50,7 @@ def _scaled_less(d1: IntArray, d2: IntArray, k: tuple[int, int]) -> BoolArray:
     # |error| <= ~2.3e-16 |d1 k| + 1.2e-16 |d2| (conversion and product): 1e-15 is safe.
     margin = np.abs(f1) + np.abs(f2)
     margin *= 1e-15
-    unsure = np.flatnonzero(np.abs(f1 - f2) <= margin)
+    unsure = np.flatnonzero(np.abs(f1 - f2) < margin)  # margin 0: both exactly 0
     for t in unsure.tolist():
         res[t] = int(d1[t]) * num < int(d2[t]) * den
     return res
@@ -155,13 +163,13 @@ def two_topics(
     # j = pending_b on, since m_b is non-decreasing.
     m_b = pos_b - np.arange(1, nb + 1, dtype=np.int64)
     mbc = np.maximum(m_b, 0)
-    rep_b = _scaled_less(a[np.minimum(m_b + 1, na - 1)] - b, b - a[mbc], k) & (m_b + 1 < na)
+    rep_b = scaled_less(a[np.minimum(m_b + 1, na - 1)] - b, b - a[mbc], k) & (m_b + 1 < na)
     pick_b = np.where(rep_b, m_b + 1, _first_equal(a)[mbc])
     pending_b = int(np.searchsorted(m_b, na - 1, side="left"))
     # Pivot in A at i: B messages < a_i, the last one m_a[i].
     m_a = pos_a - np.arange(1, na + 1, dtype=np.int64)
     mac = np.maximum(m_a, 0)
-    rep_a = _scaled_less(b[np.minimum(m_a + 1, nb - 1)] - a, a - b[mac], k) & (m_a + 1 < nb)
+    rep_a = scaled_less(b[np.minimum(m_a + 1, nb - 1)] - a, a - b[mac], k) & (m_a + 1 < nb)
     pick_a = np.where(rep_a, m_a + 1, _first_equal(b)[mac])
     pending_a = int(np.searchsorted(m_a, nb - 1, side="left"))
     if flush:
@@ -367,6 +375,23 @@ def first_overflow(res: TwoTopics, queue_size: int, *, flush: bool) -> int | Non
             if pos.size + 1 - done > queue_size:
                 worst = na + nb
     return worst
+
+
+def overflow_share(res: TwoTopics, queue_size: int, *, before: int) -> float:
+    """The share of the arrivals before ``before`` after which a queue of the unbounded
+    run ``res`` may hold more than ``queue_size`` messages (as :func:`first_overflow`
+    counts them): a measure of how densely a bounded queue binds, for choosing a path."""
+    sets = res.sets
+    if not sets.shape[0] or before <= 0:
+        return 1.0
+    published = _published_by(res)
+    n_over = 0
+    for col, pos in ((sets[:, 0], res.pos_a), (sets[:, 1], res.pos_b)):
+        last = np.searchsorted(published, pos, side="right") - 1
+        gone = np.where(last >= 0, col[np.maximum(last, 0)] + 1, 0)
+        held = np.arange(1, pos.size + 1, dtype=np.int64) - gone
+        n_over += int(np.count_nonzero((held > queue_size) & (pos < before)))
+    return n_over / before
 
 
 def queue_bound_holds(res: TwoTopics, queue_size: int, *, flush: bool) -> bool:
