@@ -37,20 +37,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from labeltools._typing import IntArray
+from labeltools.sync.approximate_sweep import arrival_ranks
 
-__all__ = ["bounded"]
+__all__ = ["bounded", "bounded_pair"]
 
 #: Stamp of the messages a flush feeds in (as the reference's): infinitely late.
 _FAR = 1 << 200
-
-
-def _arrival_ranks(topics: Sequence[IntArray]) -> list[IntArray]:
-    """Per topic, each message's position in the stamp-order merge (ties: lower topic)."""
-    order = np.argsort(np.concatenate(topics), kind="stable")
-    rank = np.empty(order.size, dtype=np.int64)
-    rank[order] = np.arange(order.size, dtype=np.int64)
-    ends = np.cumsum([s.size for s in topics])
-    return np.split(rank, ends[:-1])
 
 
 def _arrived_before(topics: Sequence[IntArray], flush: bool) -> list[list[list[int]]]:
@@ -430,7 +422,7 @@ def bounded(
     """
     n = len(topics)
     stamps = [t.tolist() for t in topics]
-    ranks = [r.tolist() for r in _arrival_ranks(topics)]
+    ranks = [r.tolist() for r in arrival_ranks(topics)]
     real = sum(len(r) for r in ranks)
     if flush:
         for t in range(n):

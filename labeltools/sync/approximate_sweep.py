@@ -35,6 +35,7 @@ from labeltools.sync.approximate_memo import Memo, memo
 
 __all__ = [
     "Unbounded",
+    "arrival_ranks",
     "first_overflow",
     "last_cut",
     "overflow_share",
@@ -49,7 +50,7 @@ _FAR = 1 << 200
 _LISTS_AFTER = 512
 
 
-def _arrival_ranks(topics: Sequence[IntArray]) -> list[IntArray]:
+def arrival_ranks(topics: Sequence[IntArray]) -> list[IntArray]:
     """Per topic, each message's position in the stamp-order merge (ties: lower topic)."""
     order = np.argsort(np.concatenate(topics), kind="stable")
     rank = np.empty(order.size, dtype=np.int64)
@@ -410,10 +411,10 @@ def _sweep_all(
     flush: bool,
 ) -> tuple[IntArray, list[IntArray], IntArray]:
     """The sets of :func:`sweep`, those with a flush message (index = topic size) kept,
-    each message's position in arrival order (:func:`_arrival_ranks`) and per set the
+    each message's position in arrival order (:func:`arrival_ranks`) and per set the
     arrival that publishes it."""
     n = len(topics)
-    rank_arrays = _arrival_ranks(topics)
+    rank_arrays = arrival_ranks(topics)
     total = sum(t.size for t in topics)
     table = memo(topics, rank_arrays, k=k, max_interval=max_interval) if n == 3 else None
     stamps: list[list[int]] | list[_Ints]
