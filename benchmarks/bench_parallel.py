@@ -14,6 +14,9 @@ bag-extract runs with ``encode_workers=1`` in every configuration: the PNG encod
 the second core in the in-process baseline, and this measures the recordings' parallelism.
 
 Targets (2 cores): ``--workers 2`` >= 1.6x the in-process run; Dask within 15 % of the pool.
+Printed beside them: the cores the in-process run already keeps busy, and the speed-up the
+machine allows at that CPU time (cores / cores busy): where one recording already uses most
+of the machine (aruco-track decodes on a thread of its own), no executor can reach 1.6x.
 The Dask cluster is started before each of its timed runs and closed after it (a cluster
 is long-lived, so its start and a warm-up importing what the pool's workers preload are
 not timed, only printed); it is not up while the other configurations run, whose CPU it
@@ -245,6 +248,11 @@ def main(argv: list[str] | None = None) -> int:
                       f"{'identical' if same else 'DIFFERENT'}")  # fmt: skip
             pool = base_wall / best["--workers 2"][0]
             print(f"   --workers 2 >= 1.6x: {pool:.2f}x, {'met' if pool >= 1.6 else 'NOT met'}")
+            # Recordings in parallel can only use the cores a serial run leaves idle.
+            busy = best["in-process"][1] / base_wall
+            cores = os.cpu_count() or 1
+            print(f"   the in-process run keeps {busy:.2f} cores busy: with the same CPU "
+                  f"time, {cores} cores allow at most {max(1.0, cores / busy):.2f}x")  # fmt: skip
             if "Dask 2 workers" in best:
                 ratio = best["Dask 2 workers"][0] / best["--workers 2"][0]
                 print(f"   Dask within 15 % of the pool: {ratio:.2f}x the pool's time, "

@@ -15,7 +15,8 @@ the path ``render_session`` took before its steps overlapped (every step in turn
 thread, the trajectory drawn through ``_Region._clear_reference`` and
 ``_advance_reference``), "now" is ``render_session`` itself. Both write the same bytes
 (checked on the first pair). Printed: best wall-clock seconds of each, their ratio, and
-CPU seconds (all threads).
+CPU seconds (all threads); then what the mp4v encoder alone takes for as many frames (it
+runs on one thread, so no path that writes the same video can be faster).
 
 Run: ``.venv/bin/python benchmarks/bench_synth.py [--seconds S] [--distort] [--session]
 [--repeat N] [--session-only]``
@@ -139,6 +140,39 @@ def compare_sessions(spec: SessionSpec, repeat: int) -> bool:
     return same
 
 
+def encoder_floor(spec: SessionSpec, sample: int = 300) -> float:
+    """Seconds the mp4v encoder alone needs for ``spec``'s frame count: the session's first
+    ``sample`` frames rendered once, then encoded (best of 3, on one thread like the
+    session's encoder), scaled to the session. Nothing overlapped can write the same video
+    faster."""
+    import cv2
+
+    renderer, _ = renderers(spec)
+    _, r_traj, r_time, rng, _ = np.random.default_rng(spec.seed).spawn(5)
+    tl = _timeline(spec, renderer.arena, renderer.camera, r_time=r_time, r_traj=r_traj)
+    sample = min(sample, spec.n_frames)
+    frames = [
+        renderer.render(
+            *(float(v) for v in tl.poses[i]),
+            rng=rng,
+            time_s=(int(tl.times[i]) - tl.t0) * 1e-9,
+            occluded=bool(tl.occluded[i]),
+        )
+        for i in range(sample)
+    ]
+    best = float("inf")
+    with tempfile.TemporaryDirectory(prefix="bench_synth.") as tmp:
+        for _ in range(3):
+            w = cv2.VideoWriter(str(Path(tmp) / "v.mp4"), cv2.VideoWriter.fourcc(*"mp4v"),
+                                spec.fps, (spec.width, spec.height))  # fmt: skip
+            t0 = time.perf_counter()
+            for f in frames:
+                w.write(f)
+            w.release()
+            best = min(best, time.perf_counter() - t0)
+    return best * spec.n_frames / sample
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--seconds", type=float, default=120.0, help="session length (default 120)")
@@ -165,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"identical  {spec.n_frames - bad} of {spec.n_frames} frames")
     if args.session or args.session_only:
         bad += not compare_sessions(spec, args.repeat)
+        floor = encoder_floor(spec)
+        print(f"encoder    {floor:7.1f} s for {spec.n_frames} frames alone: the floor of any "
+              "path writing these bytes")  # fmt: skip
     return 1 if bad else 0
 
 
