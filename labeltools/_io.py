@@ -382,9 +382,10 @@ def _release(claim: _Claim) -> None:
     os.close(claim.fd)
 
 
-def _sweep(final: Path, *, keep: Path | None = None) -> None:
+def _sweep(final: Path, *, keep: Path | None = None, quiet: bool = False) -> None:
     """Remove temporary siblings of ``final`` left by killed writers (we hold the lock);
-    ``keep``: the work folder a resumed run takes over."""
+    ``keep``: the work folder a resumed run takes over; ``quiet``: say nothing (the run's
+    own, interrupted while being made)."""
     pattern = re.compile(_TMP_RE.format(name=re.escape(final.name)))
     stale = [c for c in final.parent.iterdir() if pattern.fullmatch(c.name) and c != keep]
     if not stale:
@@ -392,6 +393,8 @@ def _sweep(final: Path, *, keep: Path | None = None) -> None:
     size = sum(_size(c) for c in stale)
     for c in stale:
         _remove(c)
+    if quiet:
+        return
     log.warning(
         "removed %d temporary output%s (%s) left beside %s by a run that was killed",
         len(stale),
@@ -642,12 +645,19 @@ def _building(
     becomes an :class:`OutputError` naming ``path``.
     """
     with claim_output(path, overwrite=overwrite, inputs=inputs, kind=kind, resume=resume) as final:
-        tmp = make_tmp(final)
+        tmp: Path | None = None
         try:
+            tmp = make_tmp(final)
             yield tmp
             finish(tmp)
             _commit(tmp, final, overwrite=overwrite, kind=kind)
         except BaseException as exc:
+            if tmp is None:
+                # Interrupted (Ctrl-C, SIGTERM) while making it: it may exist, unnamed
+                # here. We hold the lock, so every temporary sibling is this run's or a
+                # dead run's; a work folder is left for a resuming run, as a kill leaves it.
+                _sweep(final, keep=work_path(final), quiet=True)
+                raise
             discard(tmp, final)
             if _is_write_error(exc, tmp):
                 assert isinstance(exc, OSError)

@@ -13,9 +13,11 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -409,3 +411,39 @@ def test_parents_made_for_a_refused_output_are_removed(ds: Path, tmp_path: Path)
     with pytest.raises(RuntimeError), claim_output(tmp_path / "x1" / "x2" / "out"):
         raise RuntimeError("the step failed")
     assert not (tmp_path / "x1").exists()
+
+
+@pytest.mark.parametrize("which", ["atomic_dir", "atomic_file", "work_dir"])
+def test_an_interrupt_while_the_temporary_is_made_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, which: str
+) -> None:
+    """Ctrl-C or SIGTERM (which the CLI turns into KeyboardInterrupt) can land just after
+    the temporary sibling exists and before the block that removes it on failure: the
+    run must still leave nothing (seen once under load: `simulate` killed with SIGTERM the
+    moment its temporary folder appeared)."""
+    out = tmp_path / "out"
+
+    def interrupted(make: Any) -> Any:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            make(*args, **kwargs)  # the temporary exists...
+            raise KeyboardInterrupt  # ...and the signal lands before the caller has it
+
+        return wrapper
+
+    if which == "work_dir":
+        monkeypatch.setattr(Path, "mkdir", interrupted(Path.mkdir))
+        block = _io.work_dir(out)
+    elif which == "atomic_dir":
+        monkeypatch.setattr(_io.tempfile, "mkdtemp", interrupted(tempfile.mkdtemp))
+        block = _io.atomic_dir(out)
+    else:
+        monkeypatch.setattr(_io.tempfile, "mkstemp", interrupted(tempfile.mkstemp))
+        block = _io.atomic_file(out)
+    with pytest.raises(KeyboardInterrupt), block:
+        pytest.fail("the block must not run")
+    monkeypatch.undo()
+    left = sorted(p.name for p in tmp_path.iterdir())
+    if which == "work_dir":  # a work folder is left for --resume, as a kill leaves it
+        assert left in ([], [_io.work_path(out).name])
+    else:
+        assert left == []
