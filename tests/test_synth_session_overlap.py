@@ -262,3 +262,26 @@ def test_frames_render_on_one_opencv_thread_while_encoding_and_the_count_comes_b
         assert cv2.getNumThreads() == 2
     finally:
         cv2.setNumThreads(before)
+
+
+def test_an_interrupt_while_rendering_waits_for_the_side_writer_then_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C during the video: the tables and onboard images still being written on the
+    side thread are waited for before the temporary folder goes, so nothing is left."""
+    import time
+
+    def slow_side(tmp: Path, *args: Any) -> None:
+        time.sleep(0.5)
+        (tmp / "onboard").mkdir(parents=True, exist_ok=True)  # as the onboard writer does
+        (tmp / "onboard" / "late.txt").write_text("written after the interrupt")
+
+    def interrupted(*args: Any, **kwargs: Any) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(S, "_write_tables_and_onboard", slow_side)
+    monkeypatch.setattr(S, "_write_video", interrupted)
+    spec = synth.SessionSpec(seed=4, n_frames=6, width=160, height=120)
+    with pytest.raises(KeyboardInterrupt):
+        synth.render_session(tmp_path / "s", spec)
+    assert list(tmp_path.iterdir()) == []

@@ -28,7 +28,6 @@ import json
 import logging
 import time
 from collections.abc import Callable
-from concurrent import futures
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -321,11 +320,14 @@ def _write_session(
         _write_video(tmp, spec, tl, renderer, r_frames, progress, overlap=False)
         _write_tables_and_onboard(tmp, spec, tl, arena, r_onboard)
     else:
-        rest = side.submit(_write_tables_and_onboard, tmp, spec, tl, arena, r_onboard)
         try:
+            rest = side.submit(_write_tables_and_onboard, tmp, spec, tl, arena, r_onboard)
             _write_video(tmp, spec, tl, renderer, r_frames, progress, overlap=True)
         finally:
-            futures.wait([rest])  # never leave it writing into a directory being removed
+            # Never leave it writing into a directory being removed: wait for everything
+            # submitted, also when an interrupt lands before ``rest`` is assigned. Nothing
+            # is submitted to ``side`` after this.
+            side.shutdown(wait=True)
         rest.result()
     doc = session_doc(
         spec,
