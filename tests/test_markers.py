@@ -647,3 +647,24 @@ def test_help_stays_light() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
     assert "Example" in out.stdout
+
+
+def test_an_arena_file_that_appears_while_the_template_is_written_is_kept(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The template lands with a rename that never replaces: a file someone else wrote at
+    the same path meanwhile stays as it is, and no temporary is left."""
+    import labeltools.arena
+
+    out = tmp_path / "arena.toml"
+    real = labeltools.arena.load_arena
+
+    def checked_while_someone_writes(path: Any) -> Any:
+        out.write_text("theirs\n")
+        return real(path)
+
+    monkeypatch.setattr(labeltools.arena, "load_arena", checked_while_someone_writes)
+    with pytest.raises(OutputExistsError, match="appeared while this run was writing it"):
+        write_arena_template(out)
+    assert out.read_text() == "theirs\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arena.toml"]

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from labeltools._rename import move_noreplace
 from labeltools._typing import PathLike, Units
 from labeltools.errors import OutputError, OutputExistsError, ParameterError
 
@@ -170,18 +171,13 @@ def _check_replaceable(p: Path) -> None:
 
 def _move_noreplace(tmp: Path, final: Path) -> None:
     """Rename ``tmp`` to ``final`` unless something appeared there meanwhile."""
-    appeared = OutputExistsError(
-        f"{final} appeared while this run was writing it; it was left as it is: choose "
-        "another output or pass --overwrite"
-    )
     try:
-        os.link(tmp, final)  # fails, never replaces, when final exists
+        move_noreplace(tmp, final)  # renameat2 NOREPLACE where the system has it
     except FileExistsError:
-        raise appeared from None
-    except OSError:  # a filesystem without hard links: check, then rename
-        if final.exists() or final.is_symlink():
-            raise appeared from None
-        os.rename(tmp, final)
+        raise OutputExistsError(
+            f"{final} appeared while this run was writing it; it was left as it is: choose "
+            "another output or pass --overwrite"
+        ) from None
 
 
 def write_arena_template(
