@@ -12,6 +12,9 @@ outputs of the three are compared file by file (they must be identical).
 bag-extract runs with ``encode_workers=1`` in every configuration: the PNG encode pool
 (threads in one process, measured by ``bench_bag_images.py``) would otherwise already use
 the second core in the in-process baseline, and this measures the recordings' parallelism.
+aruco-track runs twice: as the CLI runs it (a decode thread beside the tracking one,
+``prefetch=3``), and, in the same way as bag-extract, with ``TrackConfig(prefetch=0)`` in
+every configuration, so that one recording uses one core as on a cluster node's slot.
 
 Targets (2 cores): ``--workers 2`` >= 1.6x the in-process run; Dask within 15 % of the pool.
 Printed beside them: the cores the in-process run already keeps busy, and the speed-up the
@@ -153,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     from labeltools._parallel import ParallelOptions
     from labeltools.bags import extract
     from labeltools.batch import BatchOptions
+    from labeltools.tracking import TrackConfig
     from labeltools.tracking.many import track_many
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_parallel_"))
@@ -209,8 +213,19 @@ def main(argv: list[str] | None = None) -> int:
             track_many(sessions, out, batch=BatchOptions(parallel=parallel))
             return out
 
+        def run_track_serial(name: str, parallel: ParallelOptions, k: int) -> Path:
+            out = tmp / "out" / f"track0-{k}" / name.replace(" ", "_")
+            track_many(sessions, out, config=TrackConfig(prefetch=0),
+                       batch=BatchOptions(parallel=parallel))  # fmt: skip
+            return out
+
         ok = True
-        for step, runner in (("bag-extract", run_extract), ("aruco-track", run_track)):
+        steps: tuple[tuple[str, Callable[[str, ParallelOptions, int], Path]], ...] = (
+            ("bag-extract", run_extract),
+            ("aruco-track", run_track),
+            ("aruco-track, decoding in the tracking thread (prefetch 0)", run_track_serial),
+        )
+        for step, runner in steps:
             best: dict[str, tuple[float, float]] = {}
             outputs: dict[str, Path] = {}
             for k in range(args.repeat):

@@ -44,6 +44,7 @@ from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Generic, TypeAlias, TypeVar
 
+from labeltools._threads import opencv_threads, set_opencv_threads, threads_per_worker
 from labeltools.errors import (
     ClusterError,
     DependencyError,
@@ -337,9 +338,13 @@ def _guarded_call(fn: Callable[..., Any], args: tuple[Any, ...], kwargs: Mapping
 # --- worker processes ------------------------------------------------------------------
 
 
-def _init_pool_worker(started: SimpleQueue[tuple[int, int]]) -> None:
+def _init_pool_worker(started: SimpleQueue[tuple[int, int]], cv_threads: int) -> None:
     _worker["started"] = started
     os.environ["LABELTOOLS_PROGRESS"] = "none"
+    # The process is ours for its whole life: its share of the cores, not restored. With
+    # OpenCV's default (every core) in each of 2 workers on 2 cores, 8 aruco-track runs
+    # took 12.3 s of CPU and 1.21x the in-process time; with one thread each, 10.2 s, 1.40x.
+    set_opencv_threads(cv_threads)
     # Ctrl-C reaches the whole process group: the parent decides, and terminates us.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -395,7 +400,10 @@ def _run_pool(run: _Run[R], workers: int) -> None:
         pid_of: dict[int, int] = {}  # task -> the worker process that started it
         drain = functools.partial(_drain, started, pid_of)
         executor = ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=_init_pool_worker, initargs=(started,)
+            workers,
+            mp_context=ctx,
+            initializer=_init_pool_worker,
+            initargs=(started, threads_per_worker(workers)),
         )
         # Private, for exit codes after a crash: the dict is filled as workers start.
         processes: dict[int, Any] | None = getattr(executor, "_processes", None)
@@ -544,7 +552,9 @@ def _dask_call(
 ) -> Any:
     _tune_malloc()
     os.environ["LABELTOOLS_PROGRESS"] = "none"
-    with _profiler_paused():
+    # One OpenCV thread per task, as the nanny gives OpenMP and BLAS one thread per worker
+    # (a worker's task slots are its share of the node's cores).
+    with _profiler_paused(), opencv_threads(1):
         return _guarded_call(fn, args, kwargs)
 
 

@@ -15,6 +15,7 @@ import pytest
 
 from labeltools import _parallel, errors
 from labeltools._parallel import ParallelOptions, Task, TaskOutcome, cluster_address, run_tasks
+from labeltools._threads import threads_per_worker
 from labeltools.errors import (
     ClusterError,
     DependencyError,
@@ -59,6 +60,12 @@ def report_worker() -> dict[str, Any]:
         "env_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
         "progress": os.environ.get("LABELTOOLS_PROGRESS"),
     }
+
+
+def opencv_threads() -> int:
+    import cv2
+
+    return int(cv2.getNumThreads())
 
 
 def _summary_tasks() -> list[Task]:
@@ -247,7 +254,35 @@ def test_workers_do_not_print_progress(monkeypatch: pytest.MonkeyPatch) -> None:
     assert os.environ["LABELTOOLS_PROGRESS"] == "plain"
 
 
+def test_pool_workers_share_the_cores_among_opencv_threads() -> None:
+    """Each worker's OpenCV pool gets its share of the cores, not all of them."""
+    outcomes = run_tasks(opencv_threads, [Task("a"), Task("b")], options=_pool())
+    assert [o.result for o in outcomes] == [threads_per_worker(2)] * 2
+    here = run_tasks(opencv_threads, [Task("here")], options=ParallelOptions())
+    assert here[0].result == opencv_threads()  # in-process: left as it is
+
+
 # --- Dask specifics ------------------------------------------------------------------------
+
+
+def test_dask_tasks_run_with_one_opencv_thread_and_restore_it(dask_address: str) -> None:
+    import distributed
+
+    def worker_threads() -> int:
+        import cv2
+
+        return int(cv2.getNumThreads())
+
+    with distributed.Client(dask_address, set_as_default=False) as client:
+        before = client.run(worker_threads)
+    outcomes = run_tasks(
+        opencv_threads,
+        [Task(f"t{i}") for i in range(3)],
+        options=ParallelOptions(cluster=dask_address),
+    )
+    assert [o.result for o in outcomes] == [1, 1, 1]
+    with distributed.Client(dask_address, set_as_default=False) as client:
+        assert client.run(worker_threads) == before  # the worker's own setting, back
 
 
 def test_malloc_trimming_is_restored_in_dask_tasks(dask_address: str) -> None:

@@ -294,3 +294,48 @@ def test_the_reader_thread_runs_only_when_asked(video_session: SessionInfo, pref
     # At frame 10 of 60 the reader, at most 2 frames ahead, is still decoding.
     assert during[0] == (1 if prefetch else 0) and max(during) <= 1
     _assert_readers_stop(before)
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_decoding_threads_do_not_change_the_frames(
+    video_session: SessionInfo, threads: int
+) -> None:
+    """FFmpeg's thread count (``decode_threads``) changes only the speed."""
+    want = [(i, t, f.copy()) for i, t, f in iter_frames(video_session.video, prefetch=0)]
+    got = list(iter_frames(video_session.video, prefetch=0, decode_threads=threads))
+    assert [(i, t) for i, t, _ in got] == [(i, t) for i, t, _ in want]
+    for (_, _, a), (_, _, b) in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 4])
+def test_tracking_detects_on_half_of_opencvs_threads(
+    video_session: SessionInfo, threads: int
+) -> None:
+    """While the frames are tracked OpenCV has the half that FFmpeg's decoder does not
+    take (at least one thread each); its own setting is back afterwards, and the poses
+    are those of any thread count."""
+    seen: list[int] = []
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(threads)
+    try:
+        poses, _ = track_video(
+            video_session.video,
+            video_session.arena_file,
+            camera=video_session.camera_file,
+            times=video_session.times,
+            config=CFG,
+            progress=lambda _n: seen.append(cv2.getNumThreads()),
+        )
+        assert seen and set(seen) == {max(1, threads - threads // 2)}
+        assert cv2.getNumThreads() == threads
+    finally:
+        cv2.setNumThreads(before)
+    ref, _ = track_video(
+        video_session.video,
+        video_session.arena_file,
+        camera=video_session.camera_file,
+        times=video_session.times,
+        config=CFG,
+    )
+    pd.testing.assert_frame_equal(poses, ref)

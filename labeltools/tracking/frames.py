@@ -276,6 +276,7 @@ def iter_frames(
     times_source: str = "the times array",
     prefetch: int = 3,
     grey: bool = False,
+    decode_threads: int = 0,
 ) -> Generator[tuple[int, int, UInt8Array], None, None]:
     """Stream ``(frame_index, timestamp_ns, image)`` from a video file or an image directory.
 
@@ -285,6 +286,8 @@ def iter_frames(
     background thread decodes at most ``prefetch`` frames ahead (decoding releases the
     GIL, so it overlaps with the detection of the previous frame; 0 turns it off).
     With ``grey``, video frames may come as the decoder's luma plane (2-D) instead of BGR.
+    ``decode_threads`` caps FFmpeg's decoding threads (0: its default, every core); the
+    frames are the same whatever it is.
     ``times_source`` is how messages name ``times`` (e.g. ``times file T.csv``).
 
     Raises:
@@ -297,7 +300,7 @@ def iter_frames(
     src = (
         _iter_dir(p, times, times_source)
         if p.is_dir()
-        else _iter_video(p, times, times_source, grey=grey)
+        else _iter_video(p, times, times_source, grey=grey, threads=decode_threads)
     )
     frames = _prefetch(src, depth=prefetch) if prefetch > 0 else src
     with contextlib.closing(frames):  # stops the reader thread whatever happens here
@@ -473,14 +476,27 @@ def _luma_only(cv2: Any, cap: Any) -> tuple[int, int] | None:
     return (h, w)
 
 
+def _open_video(p: Path, threads: int) -> Any:
+    """``cv2.VideoCapture`` of ``p``; with ``threads`` > 0, FFmpeg decodes on that many
+    (a backend that does not take the setting opens the file with its defaults)."""
+    import cv2
+
+    if threads > 0:
+        cap = cv2.VideoCapture(str(p), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, threads])
+        if cap.isOpened():
+            return cap
+        cap.release()
+    return cv2.VideoCapture(str(p))
+
+
 def _iter_video(
-    p: Path, times: IntArray | None, times_source: str, *, grey: bool = False
+    p: Path, times: IntArray | None, times_source: str, *, grey: bool = False, threads: int = 0
 ) -> Generator[tuple[int, int, UInt8Array], None, None]:
     import cv2
 
     if not p.is_file():
         raise InputError(f"{p} is not a file")
-    cap = cv2.VideoCapture(str(p))
+    cap = _open_video(p, threads)
     luma: tuple[int, int] | None = None
     level = 0
     try:

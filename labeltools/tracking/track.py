@@ -51,6 +51,7 @@ from typing import TYPE_CHECKING, Literal, TypeAlias, cast
 import numpy as np
 import numpy.typing as npt
 
+from labeltools._threads import decode_split, opencv_threads
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, UInt8Array
 from labeltools.arena import (
     ArenaSpec,
@@ -482,6 +483,29 @@ def _track_frames(
         progress(pending)
 
 
+def _track_video_frames(
+    tracker: _Tracker,
+    video: PathLike,
+    times: IntArray | None,
+    times_source: str,
+    progress: ProgressFn | None,
+) -> None:
+    """Decode ``video`` and feed its frames to ``tracker``, the decoder and the detection
+    each on half of OpenCV's threads (see :func:`~labeltools._threads.decode_split`):
+    with every core each, they mostly wait for each other."""
+    decode_threads, cv_threads = decode_split()
+    stream = iter_frames(
+        video,
+        times=times,
+        times_source=times_source,
+        prefetch=tracker.cfg.prefetch,
+        grey=True,
+        decode_threads=decode_threads,
+    )
+    with opencv_threads(cv_threads):
+        _track_frames(tracker, stream, progress)
+
+
 # ----------------------------------------------------------------------------- poses
 
 
@@ -513,7 +537,9 @@ def track_video(
         times: per-frame timestamps (ns), or a CSV ``frame,timestamp_ns``.
         config: tuning; see :class:`~labeltools.tracking.TrackConfig`. Its ``prefetch``
             frames are decoded ahead in a thread while this one detects markers (0:
-            serially); the results are the same either way.
+            serially); the results are the same either way. FFmpeg decodes on half of
+            OpenCV's threads (``cv2.getNumThreads()``, every core unless set lower) and
+            the detection runs on the other half (restored afterwards).
         progress: called with the number of frames processed since its last call.
 
     Returns:
@@ -539,10 +565,7 @@ def track_video(
         times = read_times_csv(times)
     src = str(video)
     tracker = _Tracker(arena_s, camera_s, cfg, src)
-    stream = iter_frames(
-        video, times=times, times_source=times_source, prefetch=cfg.prefetch, grey=True
-    )
-    _track_frames(tracker, stream, progress)
+    _track_video_frames(tracker, video, times, times_source, progress)
     segments = tracker.finish()
     size = tracker.image_size
     assert size is not None and tracker.noise is not None  # set by the first frame / fit
