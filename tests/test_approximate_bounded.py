@@ -256,14 +256,14 @@ def test_n_topic_bounded_queue_cuts_between_sweep_and_window_walk(
     must run there and only there, and the parts must join up exactly."""
     rng = np.random.default_rng(12)
     walked: list[int] = []
-    real = approximate.bounded
+    real = approximate.window_walk
 
     def counting(topics: list[IntArray], **kwargs: Any) -> Any:
         sets, cut = real(topics, **kwargs)
         walked.append(sum(t.size for t in topics) if cut is None else sum(cut))
         return sets, cut
 
-    monkeypatch.setattr(approximate, "bounded", counting)
+    monkeypatch.setattr(approximate, "window_walk", counting)
     by_walk = total = 0
     for case in range(8):
         n = 1500

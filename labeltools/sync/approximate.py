@@ -9,7 +9,8 @@ proved not to bind, and the window walk of :mod:`labeltools.sync.approximate_bou
 around the places where it may, or everywhere where it binds densely); more topics take
 the sweep of :mod:`labeltools.sync.approximate_sweep` (with a bounded queue, likewise:
 the sweep where the bound is proved not to bind, the N-topic window walk around the
-places where it may, or everywhere where it binds densely). Inputs the paths do not
+places where it may, or everywhere where it binds densely; for three topics the walk
+unrolled in :mod:`labeltools.sync.approximate_bounded3`). Inputs the paths do not
 cover (violated lower bounds, spans near the int64 range) run the reference itself
 (:func:`run_reference`).
 
@@ -37,7 +38,8 @@ from labeltools.sync.approximate_batch import (
     queue_bound_holds,
     two_topics,
 )
-from labeltools.sync.approximate_bounded import bounded, bounded_pair
+from labeltools.sync.approximate_bounded import bounded_pair
+from labeltools.sync.approximate_bounded3 import window_walk
 from labeltools.sync.approximate_sweep import first_overflow as sweep_first_overflow
 from labeltools.sync.approximate_sweep import last_cut as sweep_last_cut
 from labeltools.sync.approximate_sweep import overflow_share as sweep_overflow_share
@@ -687,7 +689,7 @@ def _bounded_many(
         cost = run.real // 32
         patience = 0 if progress > cost else patience + 1
         least = max(over, 0) + 1 + (max(cost, 256) << patience) if patience < 3 else -1
-        sets, walked = bounded(
+        sets, walked = window_walk(
             rest, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush, least=least
         )
         parts.append(sets + at)
@@ -696,7 +698,7 @@ def _bounded_many(
         at += walked
         rest = [t[x:] for t, x in zip(rest, walked, strict=True)]
     if dense:
-        sets, _ = bounded(topics, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush)
+        sets, _ = window_walk(topics, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush)
         parts.append(sets)
     parts = [p for p in parts if p.size]
     return np.concatenate(parts) if parts else np.zeros((0, n), dtype=np.int64)

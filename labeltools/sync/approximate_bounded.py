@@ -15,7 +15,8 @@ feeds the queue an interrupted search waits on, or the one that overflows a queu
 search. There it runs the reference's processing step on the windows. It returns exactly
 what the reference fed in stamp order returns (ties: lower topic first), for stamps that
 respect the lower bounds; the differential tests hold it to that. :func:`bounded_pair` is
-the same walk for two topics, unrolled.
+the same walk for two topics, unrolled, and
+:func:`labeltools.sync.approximate_bounded3.bounded3` for three.
 
 One shortcut: while the earliest head's topic has further heads below every other head,
 the reference sets them aside one after another with the latest head unchanged; each one
@@ -39,13 +40,13 @@ import numpy as np
 from labeltools._typing import IntArray
 from labeltools.sync.approximate_sweep import arrival_ranks
 
-__all__ = ["bounded", "bounded_pair"]
+__all__ = ["arrived_before", "bounded", "bounded_pair"]
 
 #: Stamp of the messages a flush feeds in (as the reference's): infinitely late.
 _FAR = 1 << 200
 
 
-def _arrived_before(topics: Sequence[IntArray], flush: bool) -> list[list[list[int]]]:
+def arrived_before(topics: Sequence[IntArray], flush: bool) -> list[list[list[int]]]:
     """``before[t][u][k]``: how many messages of topic u arrive before message k of
     topic t (equal stamps: lower topic first); with ``flush``, for the late messages too
     (one per topic after the input, in topic order). ``before[t][t]`` is empty."""
@@ -429,7 +430,7 @@ def bounded(
             stamps[t].append(_FAR)
             ranks[t].append(real + t)
     w = _Windows(stamps, queue_size=queue_size, k=k, max_interval=max_interval, lower=lower)
-    cut = w.run(ranks, _arrived_before(topics, flush), least=least, real=real)
+    cut = w.run(ranks, arrived_before(topics, flush), least=least, real=real)
     sets = np.array(w.out, dtype=np.int64).reshape(-1, n)
     if flush and cut is None:
         sets = sets[(sets < np.array([t.size for t in topics])).all(axis=1)]

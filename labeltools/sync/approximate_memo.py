@@ -30,14 +30,19 @@ _MAX_STEPS = 12
 @dataclass(frozen=True)
 class Memo:
     """Fronts -> published set. ``rows`` maps a key of the fronts (:meth:`key`) to a row;
-    ``sets[t][row]`` is topic t's message in the set; ``seen[row]`` is the latest arrival position
-    among the messages that search reads."""
+    ``sets[row, t]`` is topic t's message in the set; ``seen[row]`` is the latest arrival
+    position among the messages that search reads."""
 
     rows: dict[int, int]
-    sets: list[list[int]]  # per topic, per row
-    seen: list[int]
+    sets: IntArray  # (rows, topics)
+    seen: IntArray
     next_key: list[int]  # per row, the key of the fronts after its set
     radix: list[int]  # key = sum(front[t] * radix[t])
+
+    @staticmethod
+    def empty(n: int) -> Memo:
+        """A table without entries, for ``n`` topics."""
+        return Memo({}, np.zeros((0, n), dtype=np.int64), np.zeros(0, dtype=np.int64), [], [0] * n)
 
     def key(self, fronts: Sequence[int]) -> int:
         """The key of ``fronts`` in :attr:`rows`."""
@@ -76,7 +81,8 @@ def _search(
 
     Returns per row whether the search finished inside the input within the step limit,
     the set it publishes (per topic, a column) and per topic the last message it read.
-    Rows that did not finish hold garbage.
+    Rows that did not finish hold garbage. Each step runs on every row, masked by
+    whether the row is still searching (a row that stops keeps its state unchanged).
     """
     n, m = len(topics), fronts[0].size
     sizes = [t.size for t in topics]
@@ -101,44 +107,44 @@ def _search(
             ok &= _argmax(h)[0] - _argmin(h)[0] <= max_interval
     pt, pivot = _argmax(h)  # ties: the highest topic
     cs, si = _argmin(h)  # ties: the lowest topic
-    # Rows x topics, flat: the step below changes one topic per row.
-    flat = np.concatenate(topics)
-    off = np.array([0, *np.cumsum(sizes)[:-1]], dtype=np.int64)
-    size = np.array(sizes, dtype=np.int64)
-    pm = np.stack(p, axis=1)
-    hm = np.stack(h, axis=1)
-    pf, hf = pm.reshape(-1), hm.reshape(-1)
-    cand = pm.copy()
+    # Dense steps: every row is computed and masked (``act``: still searching), which
+    # costs less than gathering the active rows while most of them are.
+    cand = [x.copy() for x in p]
     ce, end = pt.copy(), pt.copy()
     done = np.zeros(m, dtype=bool)
-    act = np.flatnonzero(ok)
+    act = ok.copy()
     for _ in range(_MAX_STEPS):
-        if not act.size:
+        if not act.any():
             break
-        s = si[act]
-        at = act * n + s
-        pf[at] += 1  # the earliest head is set aside
-        fin = (s == pivot[act]) | ~scaled_less(end[act] - ce[act], pt[act] - cs[act], k)
-        done[act[fin]] = True
-        act, s, at = act[~fin], s[~fin], at[~fin]
-        q = pf[at]
-        inside = q < size[s]  # the others reach the end of input: not here
-        act, s, at, q = act[inside], s[inside], at[inside], q[inside]
-        x = flat[off[s] + q]
-        hf[at] = x
-        e = np.maximum(end[act], x)
-        end[act] = e
-        ha = hm[act]
-        start, si_act = _argmin([ha[:, t] for t in range(n)])
-        si[act] = si_act
-        better = scaled_less(e - ce[act], start - cs[act], k)
-        b = act[better]
-        cand[b] = pm[b]
-        cs[b] = start[better]
-        ce[b] = e[better]
-    read = pm.copy()
-    read.reshape(-1)[np.arange(m) * n + si] -= 1
-    return done & ok, [cand[:, t] for t in range(n)], [read[:, t] for t in range(n)]
+        sel = [act & (si == t) for t in range(n)]
+        for t in range(n):
+            p[t] += sel[t]  # the earliest head is set aside
+        fin = act & ((si == pivot) | ~_less(end - ce, pt - cs, act, k))
+        done |= fin
+        act &= ~fin
+        for t in range(n):
+            st = sel[t] & act
+            act &= ~(st & (p[t] >= sizes[t]))  # the others reach the end of input: not here
+            st &= act
+            np.copyto(h[t], topics[t][np.minimum(p[t], sizes[t] - 1)], where=st)
+            np.maximum(end, h[t], out=end)  # heads of inactive rows are <= their end
+        start, si_now = _argmin(h)
+        np.copyto(si, si_now, where=act)
+        better = act & _less(end - ce, start - cs, act, k)
+        for t in range(n):
+            np.copyto(cand[t], p[t], where=better)
+        np.copyto(cs, start, where=better)
+        np.copyto(ce, end, where=better)
+    read = [p[t] - (si == t) for t in range(n)]
+    return done & ok, cand, read
+
+
+def _less(d1: IntArray, d2: IntArray, act: BoolArray, k: tuple[int, int]) -> BoolArray:
+    """:func:`scaled_less` on the rows of ``act`` (others: True, and decided cheaply);
+    ``d1`` and ``d2`` are overwritten."""
+    d1[~act] = 0
+    d2[~act] = 1
+    return scaled_less(d1, d2, k)
 
 
 def _keys(cols: list[IntArray], radix: list[int]) -> IntArray:
@@ -209,8 +215,8 @@ def memo(
     rows = dict(zip(key.tolist(), range(key.size), strict=True))
     return Memo(
         rows=rows,
-        sets=[c.tolist() for c in cd],
-        seen=last.tolist(),
+        sets=np.stack(cd, axis=1),
+        seen=last,
         next_key=_keys([c + 1 for c in cd], radix).tolist(),
         radix=radix,
     )

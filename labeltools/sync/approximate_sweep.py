@@ -115,10 +115,9 @@ def _follow(memo: Memo, row: int, out: list[int], seen: int) -> tuple[int, int, 
     while nxt is not None:
         out.append(nxt)
         nxt = rows.get(nk[nxt])
-    last = out[-1]
-    top = max(map(memo.seen.__getitem__, out[begin:]))
-    m0, m1, m2 = memo.sets
-    return m0[last] + 1, m1[last] + 1, m2[last] + 1, max(seen, top)
+    top = int(memo.seen[np.array(out[begin:], dtype=np.int64)].max())
+    f0, f1, f2 = memo.sets[out[-1]].tolist()
+    return f0 + 1, f1 + 1, f2 + 1, max(seen, top)
 
 
 def _assemble(
@@ -134,8 +133,8 @@ def _assemble(
     sets[ours] = np.array(own, dtype=np.int64).T.reshape(-1, len(own))[~which[ours]]
     seen[ours] = np.array(own_seen, dtype=np.int64)[~which[ours]]
     if not ours.all():
-        sets[~ours] = np.array(memo.sets, dtype=np.int64).T[which[~ours]]
-        seen[~ours] = np.array(memo.seen, dtype=np.int64)[which[~ours]]
+        sets[~ours] = memo.sets[which[~ours]]
+        seen[~ours] = memo.seen[which[~ours]]
     out_seen: list[int] = np.maximum.accumulate(seen).tolist() if seen.size else []
     return sets, out_seen
 
@@ -291,7 +290,7 @@ class _Sweep:
         out: list[int] = []  # published sets: rows of the memo's table, or ~(one of ours)
         f0 = f1 = f2 = misses = 0
         seen = -1
-        memo = self.memo if self.memo is not None else Memo({}, [[], [], []], [], [], [0] * 3)
+        memo = self.memo if self.memo is not None else Memo.empty(3)
         rows, (x0, x1, _) = memo.rows, memo.radix
         while f0 < n0 and f1 < n1 and f2 < n2:
             row = rows.get(f0 * x0 + f1 * x1 + f2)
