@@ -24,7 +24,8 @@ sees Arrow's memory; the time is the operation's, after the imports):
 Runs are interleaved ``--repeats`` times; the best time and the largest peak of each are
 kept, and the ratio labeltools / pandas is printed (target: <= 1.0x in time, and a peak
 <= 1.5 GiB at 3M frames). CPU time (user + sys) is printed beside the wall time: on a
-shared machine it is the steadier of the two.
+shared machine it is the steadier of the two, and so is the median of the run-by-run
+ratios (each labeltools run over the pandas run just after it), printed below.
 
     .venv/bin/python benchmarks/bench_thin_e2e.py [--frames 3000000] [--images none shared]
         [--repeats 3] [--cache /tmp/labeltools-bench-e2e]
@@ -136,6 +137,10 @@ def run_child(variant: str, src: Path, work: Path) -> dict[str, Any]:
     return r
 
 
+def _median(values: list[float]) -> float:
+    return float(np.median(values))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--frames", type=int, default=3_000_000)
@@ -156,6 +161,7 @@ def main() -> None:
             src = make_input(args.cache, args.frames, images)
             names = [v for base in args.variants for v in (base, f"{base}-pandas")]
             best: dict[str, dict[str, Any]] = {}
+            runs: dict[str, list[dict[str, Any]]] = {v: [] for v in names}
             for rep in range(args.repeats):
                 for v in names:
                     r = run_child(v, src, work)
@@ -166,6 +172,7 @@ def main() -> None:
                         flush=True,
                     )
                     r["cpu"] = r["user"] + r["sys"]
+                    runs[v].append(r)
                     b = best.setdefault(v, dict(r))
                     for k in ("wall", "cpu"):
                         b[k] = min(b[k], r[k])
@@ -186,6 +193,12 @@ def main() -> None:
                     f" | ratio {ratio:.2f}x wall, {cpu_ratio:.2f}x cpu, "
                     f"{lt['hwm'] / pd_['hwm']:.2f}x memory"
                 )
+                # Each run over the pandas run just after it: a load that comes and goes
+                # on a shared machine moves both alike (printed only; the target is above).
+                pairs = list(zip(runs[base], runs[f"{base}-pandas"], strict=True))
+                by_wall = _median([a["wall"] / b["wall"] for a, b in pairs])
+                by_cpu = _median([a["cpu"] / b["cpu"] for a, b in pairs])
+                print(f"         run by run: median {by_wall:.2f}x wall, {by_cpu:.2f}x cpu")
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print("OK" if ok else "MISSED", "(targets: <= 1.0x the pandas script, <= 1.5 GiB peak)")

@@ -125,11 +125,14 @@ class Card:
         units = d.get("units", "m")
         if units not in ("m", "mm"):
             raise SchemaError(f"card units {units!r} is not 'm' or 'mm'")
-        from labeltools.camera import OnboardCamera
-
         cam = d.get("onboard_camera")
+        camera = None
+        if isinstance(cam, Mapping) and cam:  # imported only then: most cards have none
+            from labeltools.camera import OnboardCamera
+
+            camera = OnboardCamera.from_json(cam)
         return cls(
-            camera=OnboardCamera.from_json(cam) if isinstance(cam, Mapping) and cam else None,
+            camera=camera,
             name=str(d.get("name", "")),
             units=units,
             provenance=tuple(Step.from_json(s) for s in d.get("provenance", [])),

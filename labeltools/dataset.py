@@ -351,10 +351,12 @@ def open_dataset(
         raise InputError(f"{root} is not a labeltools dataset: {FRAMES_NAME} is missing")
     if not card_path.is_file():
         raise InputError(f"{root} is not a labeltools dataset: {CARD_NAME} is missing")
-    from labeltools.parts import read_layout
-
     fp = None
-    table = read_layout(root, card_path)  # None: the single-file layout
+    table = None  # None: the single-file layout
+    if not (frames_path.is_file() and _says_single(card_path)):
+        from labeltools.parts import read_layout
+
+        table = read_layout(root, card_path)
     if table is not None:
         frames_path = root / PARTS_DIR
         fp = Background(fingerprint, root.resolve()) if with_fingerprint else None
@@ -369,6 +371,16 @@ def open_dataset(
         if (root / name).exists():
             check_sidecar(root / name)
     return DatasetSource(table, card, root.resolve(), fp, given)
+
+
+def _says_single(card_path: Path) -> bool:
+    """Whether the card names the single-file layout (no ``layout``, or ``single``): then
+    :func:`labeltools.parts.read_layout` would find no parts, and is not imported."""
+    try:
+        doc = json.loads(card_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False  # read_layout, then read_card, say what is wrong
+    return isinstance(doc, dict) and doc.get("layout") in (None, "single")
 
 
 class DatasetWriter:
@@ -697,7 +709,9 @@ class DatasetSource:
             numeric = pa.types.is_floating(col.type) or pa.types.is_integer(col.type)
             if numeric and col.num_chunks == 1 and col.null_count == 0:
                 plain[name] = col.chunk(0).to_numpy()
-        rest = table_to_pandas(t.select([c for c in t.column_names if c not in plain]))
+        others = [c for c in t.column_names if c not in plain]
+        # No pandas conversion (nor its import) when every column is plain.
+        rest = table_to_pandas(t.select(others)) if others else pd.DataFrame()
         cols = {c: plain[c] if c in plain else rest[c] for c in t.column_names}
         return pd.DataFrame(cols, copy=False)
 

@@ -151,53 +151,97 @@ def _cells(
         assert yaw is not None
         yawa = _as_1d("yaw", yaw, n)
         usable &= np.isfinite(yawa)
+    everyone = bool(usable.all())  # the usual case: no per-point subset to copy
+
+    def used(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        return a if everyone else a[usable]
+
     with np.errstate(invalid="ignore", over="ignore"):
-        fx = np.floor(xa / cell)
-        fy = np.floor(ya / cell)
-    big = usable & ((np.abs(fx) > _MAX_INDEX) | (np.abs(fy) > _MAX_INDEX))
-    if big.any():
-        i = int(np.flatnonzero(big)[0])
-        raise InputError(
-            f"cell {cell} is too small for positions like ({xa[i]}, {ya[i]}) (row {i}); "
-            "use a larger cell"
-        )
-    ix = fx[usable].astype(np.int64)
-    iy = fy[usable].astype(np.int64)
-    ib = heading_bin(yawa[usable], bins) if bins > 1 else np.zeros(len(ix), dtype=np.int64)
+        fx = xa / cell
+        np.floor(fx, out=fx)
+        fy = ya / cell
+        np.floor(fy, out=fy)
+    # All finite: the extremes tell whether any index is too large.
+    if not everyone or (n and max(-fx.min(), fx.max(), -fy.min(), fy.max()) > _MAX_INDEX):
+        big = usable & ((np.abs(fx) > _MAX_INDEX) | (np.abs(fy) > _MAX_INDEX))
+        if big.any():
+            i = int(np.flatnonzero(big)[0])
+            raise InputError(
+                f"cell {cell} is too small for positions like ({xa[i]}, {ya[i]}) (row {i}); "
+                "use a larger cell"
+            )
+    ix = used(fx).astype(np.int64)
+    iy = used(fy).astype(np.int64)
+    parts = [ix, iy]  # all-zero parts add nothing to the key: left out of it
+    if bins > 1:
+        ib = heading_bin(used(yawa), bins)
+        parts.append(ib)
+    else:
+        ib = np.zeros(len(ix), dtype=np.int64)
     if groups is None:
         ig = np.zeros(len(ix), dtype=np.int64)
     else:
         g = np.asarray(groups)
         if g.shape != (n,):
             raise InputError(f"groups must have one value per point ({n}), got shape {g.shape}")
-        ig = np.unique(g[usable], return_inverse=True)[1].astype(np.int64).reshape(-1)
-    key = combine_keys(ix, iy, ib, ig)
+        ig = np.unique(used(g), return_inverse=True)[1].astype(np.int64).reshape(-1)
+        parts.append(ig)
+    key = combine_keys(*parts)
     return _Cells(usable, ix, iy, ib, ig, key, bins)
 
 
-def _chosen(rank: IntArray, count: IntArray, threshold: int) -> BoolArray:
-    """Whether ``rank`` (0-based, in time order) is kept in a cell of ``count`` frames.
+def _kept_ranks(count: IntArray, threshold: int) -> IntArray:
+    """The ranks (0-based, in time order) kept in cells of ``count > threshold`` frames,
+    shape ``(len(count), threshold)``.
 
-    Cells with ``count <= threshold`` keep everything. Larger cells keep ranks
-    ``round(k * (count - 1) / (threshold - 1))`` for k = 0 .. threshold-1 (first and last
-    included, evenly spaced), or the middle rank when ``threshold`` is 1. Integer
-    arithmetic only, so the choice does not depend on floating-point rounding.
+    Ranks ``round(k * (count - 1) / (threshold - 1))`` for k = 0 .. threshold-1 (first and
+    last included, evenly spaced, rounding half up), or the middle rank when ``threshold``
+    is 1. They are distinct (the spacing is above 1). Integer arithmetic only, so the choice
+    does not depend on floating-point rounding. Cells with ``count <= threshold`` keep
+    every frame.
     """
-    keep: BoolArray = count <= threshold
-    over = ~keep
-    if not over.any():
-        return keep
-    r = rank[over]
-    c = count[over]
+    c = count.astype(np.int64)[:, None]
     if threshold == 1:
-        keep[over] = r == (c - 1) // 2
-        return keep
+        out: IntArray = (c - 1) // 2
+        return out
     m = threshold - 1
-    # Nearest k whose rank could be r, then the exact rank of that k (half-up rounding).
-    k = (2 * r * m + (c - 1)) // (2 * (c - 1))
-    rk = (2 * k * (c - 1) + m) // (2 * m)
-    keep[over] = rk == r
-    return keep
+    k = np.arange(threshold, dtype=np.int64)[None, :]
+    out = (2 * k * (c - 1) + m) // (2 * m)
+    return out
+
+
+def _cell_order(key: IntArray, *minor: npt.NDArray[Any] | None) -> tuple[IntArray, IntArray]:
+    """``np.lexsort((*reversed(minor), key))`` (``None`` minors skipped) and ``key`` in that
+    order: by cell, then by each of ``minor`` in turn, then by position.
+
+    The cell pass sorts one int64 per point, the key above the position's bits: the
+    values are distinct, so NumPy's (vectorised) unstable sort gives the stable order
+    (3M frames: 0.08 s, where lexsort's stable sort of the keys took 0.5-0.8 s). Keys that
+    leave no room for the position's bits take the stable sort.
+    """
+    n = len(key)
+    order: IntArray | None = None
+    for k in reversed([k for k in minor if k is not None]):  # least significant first
+        if order is None:
+            order = np.argsort(k, kind="stable")
+        else:
+            order = order[np.argsort(k[order], kind="stable")]
+    kk = key if order is None else key[order]
+    lo, hi = int(kk.min()), int(kk.max())
+    bits = max(1, (n - 1).bit_length())
+    if hi - lo >= 1 << (62 - bits):
+        sub = np.argsort(kk, kind="stable")
+        ks = kk[sub]
+    else:
+        packed = kk - lo
+        packed <<= bits
+        packed |= np.arange(n, dtype=np.int64)
+        packed.sort()
+        sub = packed & ((1 << bits) - 1)
+        packed >>= bits
+        packed += lo
+        ks = packed
+    return (sub if order is None else order[sub]), ks
 
 
 def density_thin(
@@ -247,9 +291,8 @@ def _thin_cells(
     idx = np.flatnonzero(cells.usable)
     if len(idx) == 0:
         return keep, np.zeros(0, dtype=np.int64)
-    key = cells.key
     if t is None:
-        order = np.argsort(key, kind="stable")
+        order, ks = _cell_order(cells.key)
     else:
         ta = np.asarray(t)
         if ta.shape != (n,):
@@ -257,17 +300,15 @@ def _thin_cells(
         if ta.dtype.kind == "f" and not np.all(np.isfinite(ta[idx])):
             raise InputError("t has non-finite values; pass t=None to order by input position")
         tu = ta[idx]
-        if seed is None:
-            order = np.lexsort((tu, key))
-        else:
-            tie = np.random.default_rng(seed).permutation(len(idx))
-            order = np.lexsort((tie, tu, key))
-    ks = key[order]
+        tie = None if seed is None else np.random.default_rng(seed).permutation(len(idx))
+        order, ks = _cell_order(cells.key, tu, tie)
     starts = np.flatnonzero(np.concatenate(([True], ks[1:] != ks[:-1])))
     counts = np.diff(np.append(starts, len(ks))).astype(np.int64)
-    gid = np.repeat(np.arange(len(starts)), counts)
-    rank = np.arange(len(ks), dtype=np.int64) - starts[gid]
-    sel = _chosen(rank, counts[gid], threshold)
+    # Every frame of a cell at or below the threshold, the evenly spaced ranks of the rest.
+    sel = np.repeat(counts <= threshold, counts)
+    over = np.flatnonzero(counts > threshold)
+    if len(over):
+        sel[(starts[over, None] + _kept_ranks(counts[over], threshold)).reshape(-1)] = True
     keep[idx[order[sel]]] = True
     return keep, counts
 
@@ -446,7 +487,7 @@ def thin_frames(
     """
     _check_params(threshold, 1.0 if cell is None else cell, yaw_bins)
     x, y, yaw, finite = pose_arrays(frames)
-    xs = np.where(finite, x, np.nan)
+    xs = x if finite.all() else np.where(finite, x, np.nan)
     is_default = cell is None
     cell_v = default_cell(xs, y) if cell is None else float(cell)
     t, time_source = _times(frames)

@@ -15,11 +15,12 @@ import pandas as pd
 import pyarrow as pa
 import pytest
 
+import labeltools.frames_arrow
 from labeltools._codes import dictionary_strings, str_codes, used_codes
 from labeltools.card import fingerprint, fingerprint_bytes
 from labeltools.dataset import Card, open_writer, read_dataset
 from labeltools.errors import InputError
-from labeltools.frames_arrow import card_counts, read_hashed
+from labeltools.frames_arrow import bytes_found, bytes_hold, card_counts, read_hashed
 from labeltools.schema import validate
 from labeltools.splits import assign_splits, split_dataset
 from labeltools.tables import read_arrow
@@ -242,3 +243,35 @@ def test_card_counts_sum_codes_of_chunks_with_their_own_dictionaries() -> None:
     two = pa.array(["b", "c", "b"]).dictionary_encode()
     table = pa.table({"sequence": pa.chunked_array([one, two])})
     assert card_counts(table) == {"frames": 7, "per_sequence": {"a": 2, "b": 3, "c": 1}}
+
+
+def _plain_found(col: pa.ChunkedArray, needles: tuple[bytes, ...]) -> set[bytes]:
+    """The needles in each chunk's value bytes, joined into one Python ``bytes``."""
+    found: set[bytes] = set()
+    for chunk in col.chunks:
+        joined = b"".join(v.encode() for v in chunk.to_pylist() if v is not None)
+        found |= {n for n in needles if n in joined}
+    return found
+
+
+@pytest.mark.parametrize("block", [1, 2, 5, 64, 1 << 18])
+def test_bytes_found_is_a_search_of_the_joined_values(
+    monkeypatch: pytest.MonkeyPatch, block: int
+) -> None:
+    # Small blocks put needles across every block boundary; slices and large strings
+    # start the values' bytes away from the buffer's start.
+    monkeypatch.setattr(labeltools.frames_arrow, "_SCAN_BLOCK", block)
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        n = int(rng.integers(0, 30))
+        values = [
+            "".join(rng.choice(list("ab./\\@"), size=int(rng.integers(0, 9)))) for _ in range(n)
+        ]
+        arr = pa.array(values, type=pa.large_string() if trial % 2 else pa.string())
+        if n > 4 and trial % 3 == 0:
+            arr = arr.slice(2, n - 3)
+        col = pa.chunked_array([arr, arr.slice(0, len(arr) // 2)], type=arr.type)
+        for needles in ((b"..", b"\\", b"@"), (b"@",), (b"..",), (b"a./",)):
+            want = _plain_found(col, needles)
+            assert bytes_found(col, needles) == want, (values, needles)
+            assert bytes_hold(col, needles) == bool(want)

@@ -115,6 +115,21 @@ def test_matches_naive_per_cell_loop(data, p):
     np.testing.assert_array_equal(got, want)
 
 
+def test_cells_too_far_apart_to_pack_match_naive_per_cell_loop():
+    # Cell indices spanning ~2^53: the cell sort cannot pack them with the positions into
+    # one int64 and takes the stable sort instead; the result is the same.
+    rng = np.random.default_rng(7)
+    n = 400
+    x = rng.choice([-4e15, 0.0, 4e15], n) + rng.integers(0, 3, n)
+    y = rng.integers(0, 2, n).astype(float)
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    t = rng.integers(0, 30, n)
+    for threshold in (1, 2, 5):
+        got = density_thin(x, y, threshold=threshold, cell=1.0, yaw=yaw, t=t)
+        want = _naive(x, y, yaw, t, threshold=threshold, cell=1.0, bins=8)
+        np.testing.assert_array_equal(got, want)
+
+
 @given(poses(), params)
 def test_deterministic_and_seed_only_breaks_ties(data, p):
     x, y, yaw, t = data
