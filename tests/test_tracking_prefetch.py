@@ -8,6 +8,7 @@ same messages, and no reader thread left behind after an error, Ctrl-C or an ear
 from __future__ import annotations
 
 import dataclasses
+import functools
 import gc
 import json
 import threading
@@ -315,27 +316,17 @@ def test_tracking_detects_on_half_of_opencvs_threads(
     """While the frames are tracked OpenCV has the half that FFmpeg's decoder does not
     take (at least one thread each); its own setting is back afterwards, and the poses
     are those of any thread count."""
+    s = video_session
+    track = functools.partial(
+        track_video, s.video, s.arena_file, camera=s.camera_file, times=s.times, config=CFG
+    )
     seen: list[int] = []
     before = cv2.getNumThreads()
     cv2.setNumThreads(threads)
     try:
-        poses, _ = track_video(
-            video_session.video,
-            video_session.arena_file,
-            camera=video_session.camera_file,
-            times=video_session.times,
-            config=CFG,
-            progress=lambda _n: seen.append(cv2.getNumThreads()),
-        )
+        poses, _ = track(progress=lambda _n: seen.append(cv2.getNumThreads()))
         assert seen and set(seen) == {max(1, threads - threads // 2)}
         assert cv2.getNumThreads() == threads
     finally:
         cv2.setNumThreads(before)
-    ref, _ = track_video(
-        video_session.video,
-        video_session.arena_file,
-        camera=video_session.camera_file,
-        times=video_session.times,
-        config=CFG,
-    )
-    pd.testing.assert_frame_equal(poses, ref)
+    pd.testing.assert_frame_equal(poses, track()[0])
