@@ -478,11 +478,17 @@ def _luma_only(cv2: Any, cap: Any) -> tuple[int, int] | None:
 
 def _open_video(p: Path, threads: int) -> Any:
     """``cv2.VideoCapture`` of ``p``; with ``threads`` > 0, FFmpeg decodes on that many
-    (a backend that does not take the setting opens the file with its defaults)."""
+    (a file FFmpeg cannot open is opened as before, by whichever backend takes it; OpenCV's
+    warning about the FFmpeg attempt is not printed: the caller says what is wrong)."""
     import cv2
 
     if threads > 0:
-        cap = cv2.VideoCapture(str(p), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, threads])
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(min(level, cv2.utils.logging.LOG_LEVEL_ERROR))
+        try:
+            cap = cv2.VideoCapture(str(p), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, threads])
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if cap.isOpened():
             return cap
         cap.release()
