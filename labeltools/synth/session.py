@@ -22,6 +22,7 @@ ahead of it: an image captured at overhead time ``t`` is stamped ``t + offset``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
@@ -35,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from labeltools._io import atomic_dir, check_output
+from labeltools._threads import opencv_threads
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, UInt8Array
 from labeltools.arena import ArenaSpec, marker_corners, save_arena, save_camera
 from labeltools.camera import save_onboard_camera
@@ -386,30 +388,27 @@ def _write_video(
     # The encoder keeps one core busy; OpenCV's own worker threads in the rendering
     # would take turns on it with the encoder. One thread renders (OpenCV's results do
     # not depend on its thread count) and the encoder keeps its core.
-    threads = cv2.getNumThreads()
-    if encoder is not None:
-        cv2.setNumThreads(1)
-    try:
-        with (tmp / TIMES).open("w", encoding="utf-8", newline="\n") as csv:
-            csv.write("frame,timestamp_ns\n")
-            for i in range(spec.n_frames):
-                x, y, yaw = (float(v) for v in tl.poses[i])
-                img = renderer.render(
-                    x,
-                    y,
-                    yaw,
-                    rng=rng,
-                    time_s=(int(times[i]) - tl.t0) * 1e-9,
-                    occluded=bool(tl.occluded[i]),
-                )
-                write(img)
-                csv.write(f"{i},{int(times[i])}\n")
-                if progress is not None:
-                    progress(1)
-    finally:
-        failed = None if encoder is None else encoder.stop()
-        writer.release()
-        cv2.setNumThreads(threads)
+    with opencv_threads(1) if encoder is not None else contextlib.nullcontext():
+        try:
+            with (tmp / TIMES).open("w", encoding="utf-8", newline="\n") as csv:
+                csv.write("frame,timestamp_ns\n")
+                for i in range(spec.n_frames):
+                    x, y, yaw = (float(v) for v in tl.poses[i])
+                    img = renderer.render(
+                        x,
+                        y,
+                        yaw,
+                        rng=rng,
+                        time_s=(int(times[i]) - tl.t0) * 1e-9,
+                        occluded=bool(tl.occluded[i]),
+                    )
+                    write(img)
+                    csv.write(f"{i},{int(times[i])}\n")
+                    if progress is not None:
+                        progress(1)
+        finally:
+            failed = None if encoder is None else encoder.stop()
+            writer.release()
     if failed is not None:
         raise failed
 
