@@ -41,6 +41,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -258,12 +259,7 @@ def _arena_from_dict(doc: dict[str, Any], where: str) -> ArenaSpec:
     if not isinstance(raw_anchors, list) or len(raw_anchors) < 2:
         raise ConfigError(f"{where}: needs at least 2 [[anchor]] tables (4 recommended)")
     anchors = []
-    for i, a in enumerate(raw_anchors):
-        w = f"{where}: anchor #{i + 1}"
-        if not isinstance(a, dict):
-            raise ConfigError(
-                f"{w} must be a table ([[anchor]] with id, x, y, size), got {brief(a)}"
-            )
+    for w, a in _array_tables(raw_anchors, f"{where}: anchor", "[[anchor]] with id, x, y, size"):
         size = _num(a, "size", w)
         if size <= 0:
             raise ConfigError(f"{w}: size must be positive, got {size}")
@@ -322,15 +318,18 @@ def _robots(doc: dict[str, Any], where: str) -> list[RobotSpec]:
         raise ConfigError(
             f"{where}: 'robot' must be a [robot] table or [[robot]] tables, got {brief(raw)}"
         )
-    out = []
-    for i, r in enumerate(raw):
-        w = f"{where}: robot #{i + 1}"
-        if not isinstance(r, dict):
-            raise ConfigError(
-                f"{w} must be a table ([[robot]] with id, size, height), got {brief(r)}"
-            )
-        out.append(_robot(r, w))
-    return out
+    tables = _array_tables(raw, f"{where}: robot", "[[robot]] with id, size, height")
+    return [_robot(r, w) for w, r in tables]
+
+
+def _array_tables(raw: list[Any], what: str, form: str) -> Iterator[tuple[str, dict[str, Any]]]:
+    """``(where, table)`` for each table of a TOML array of tables ``raw``, where is
+    ``"<what> #<n>"``; a ConfigError naming the ``form`` for an entry that is not a table."""
+    for i, t in enumerate(raw):
+        w = f"{what} #{i + 1}"
+        if not isinstance(t, dict):
+            raise ConfigError(f"{w} must be a table ({form}), got {brief(t)}")
+        yield w, t
 
 
 def _robot(d: dict[str, Any], w: str) -> RobotSpec:

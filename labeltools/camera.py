@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from labeltools._records import attrs
 from labeltools._typing import FloatArray, PathLike, Units
 from labeltools.errors import ConfigError, SchemaError
 
@@ -103,15 +104,7 @@ class Intrinsics:
         return any(self.distortion)
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "width": self.width,
-            "height": self.height,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-            "distortion": list(self.distortion),
-        }
+        return {**attrs(self, "width height fx fy cx cy"), "distortion": list(self.distortion)}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> Intrinsics:

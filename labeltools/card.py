@@ -261,16 +261,22 @@ def _hash_blocks(fh: io.FileIO, h: hashlib._Hash, limit: int | None) -> None:
             left -= n
 
 
+def _load_json(path: Path, what: str, fix: str) -> object:
+    """The JSON in ``path``; a SchemaError "``path`` is not ``what`` (why); ``fix``"."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SchemaError(f"{path} is not {what} ({exc}); {fix}") from exc
+
+
 def read_card(card_path: PathLike) -> Card:
     """Parse and check a ``dataset.json`` (an object, with a readable schema version)."""
     card_path = Path(card_path)
-    try:
-        doc = json.loads(card_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SchemaError(
-            f"{card_path} is not a valid dataset card ({exc}); restore it from the step that "
-            "wrote the dataset, or re-run that step"
-        ) from exc
+    doc = _load_json(
+        card_path,
+        "a valid dataset card",
+        "restore it from the step that wrote the dataset, or re-run that step",
+    )
     if not isinstance(doc, dict):
         raise SchemaError(
             f"{card_path} holds JSON {type(doc).__name__}, not an object; a dataset card is a "
@@ -299,12 +305,7 @@ def read_card(card_path: PathLike) -> Card:
 def check_sidecar(path: PathLike) -> None:
     """Refuse a ``zones.json`` that is not a JSON object (later steps carry it forward)."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SchemaError(
-            f"{path} is not valid JSON ({exc}); re-run `labeltools split-rooms` or delete it"
-        ) from exc
+    doc = _load_json(path, "valid JSON", "re-run `labeltools split-rooms` or delete it")
     if not isinstance(doc, dict) or not isinstance(doc.get("rooms", {}), dict):
         raise SchemaError(
             f"{path} is not a zones file (split-rooms writes a JSON object whose 'rooms' is an "

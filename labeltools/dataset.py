@@ -71,13 +71,11 @@ __all__ = [
     "DatasetWriter",
     "Step",
     "deriving",
-    "deriving_source",
     "fingerprint",
     "open_writer",
     "read_dataset",
     "read_image",
     "read_table",
-    "source_inputs",
     "value_counts",
     "write_dataset",
     "write_derived",
@@ -714,32 +712,6 @@ class DatasetSource:
         rest = table_to_pandas(t.select(others)) if others else pd.DataFrame()
         cols = {c: plain[c] if c in plain else rest[c] for c in t.column_names}
         return pd.DataFrame(cols, copy=False)
-
-
-def source_inputs(src: Dataset | DatasetSource) -> dict[str, str]:
-    """A derived step's provenance inputs: the fingerprint of the dataset it reads (none
-    for an in-memory dataset without a folder)."""
-    if isinstance(src, Dataset):
-        return {"dataset": fingerprint(src.root)} if src.root is not None else {}
-    return {"dataset": src.fingerprint()}
-
-
-@contextlib.contextmanager
-def deriving_source(
-    dataset: PathLike | Dataset,
-    output: PathLike,
-    *,
-    overwrite: bool = False,
-    image_roots: Mapping[str, PathLike] | None = None,
-) -> Iterator[Dataset | DatasetSource]:
-    """:func:`deriving`, yielding a :class:`DatasetSource` when ``dataset`` is a folder."""
-    if isinstance(dataset, Dataset):
-        with deriving(dataset, output, overwrite=overwrite, image_roots=image_roots) as ds:
-            yield ds
-        return
-    inputs = [Path(dataset), *image_inputs(dataset)]
-    with claim_output(output, overwrite=overwrite, inputs=inputs, kind="dataset"):
-        yield open_dataset(dataset, with_fingerprint=True, image_roots=image_roots)
 
 
 def write_derived_table(

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from labeltools._records import attrs
 from labeltools._typing import PathLike
 from labeltools.errors import InputError, ParameterError, SchemaError
 from labeltools.tracking.poses import same_arena
@@ -79,11 +80,7 @@ class MergeReport:
 
     def to_json(self) -> dict[str, Any]:
         return {
-            "frames": self.frames,
-            "layout": self.layout,
-            "sequences": self.sequences,
-            "images_linked": self.images_linked,
-            "images_copied": self.images_copied,
+            **attrs(self, "frames layout sequences images_linked images_copied"),
             "per_input": [i.to_json() for i in self.inputs],
         }
 

@@ -44,12 +44,14 @@ import numpy as np
 import numpy.typing as npt
 
 from labeltools._codes import ObjArray, dictionary_strings, str_codes, used_codes
+from labeltools._records import attrs
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, nearest_in_sequence, pose_arrays
 
 if TYPE_CHECKING:
     import pandas as pd
+    import pyarrow as pa
 
     from labeltools.dataset import Dataset
 
@@ -178,17 +180,10 @@ class SplitReport:
 
     def to_json(self) -> dict[str, Any]:
         return {
-            "column": self.column,
-            "frames_in": self.frames_in,
-            "frames_out": self.frames_out,
+            **attrs(self, "column frames_in frames_out"),
             "nonfinite_pose_dropped": self.nonfinite_dropped,
-            "gap_dropped": dict(self.gap_dropped),
-            "targets": dict(self.targets),
-            "counts": dict(self.counts),
-            "groups": dict(self.groups),
-            "leakage_median_s": self.leakage_median_s,
-            "block_s": self.block_s,
-            "block_s_is_default": self.block_s_is_default,
+            **{k: dict(getattr(self, k)) for k in ("gap_dropped", "targets", "counts", "groups")},
+            **attrs(self, "leakage_median_s block_s block_s_is_default"),
             "warnings": list(self.warnings),
         }
 
@@ -260,6 +255,15 @@ class SplitResult:
         else:
             out["fold"] = pd.array(list(vals), dtype="Int16")
         return out
+
+    def arrow_columns(self) -> dict[str, pa.Array]:
+        """The kept rows' ``split`` (dictionary strings) or ``fold`` (int16) column."""
+        import pyarrow as pa
+
+        kept = self.values[self.keep]
+        if self.report.column == "split":
+            return {"split": dictionary_strings(kept)}
+        return {"fold": pa.array(kept.astype(np.int16), type=pa.int16())}
 
 
 # ----------------------------------------------------------------------------- groups
@@ -738,16 +742,8 @@ def split_dataset(
     (see :func:`labeltools.dataset.write_derived`); ``image_roots`` overrides the input's
     named image roots. Returns the output path and the report (recorded in the card).
     """
-    import pyarrow as pa
-
-    from labeltools.dataset import (
-        Dataset,
-        Step,
-        deriving_source,
-        source_inputs,
-        write_derived,
-        write_derived_table,
-    )
+    from labeltools.dataset import Dataset
+    from labeltools.derived import deriving_source, write_kept
 
     with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         if isinstance(src, Dataset):
@@ -787,31 +783,8 @@ def split_dataset(
         rep = result.report
         if len(warnings) != len(rep.warnings):
             rep = dataclasses.replace(rep, warnings=tuple(warnings))
-        inputs = source_inputs(src)
-        step = Step(step="split", parameters=params, inputs=inputs, summary=rep.to_json())
-        if isinstance(src, Dataset):
-            out = write_derived(
-                src,
-                result.apply(src.frames),
-                output,
-                step=step,
-                overwrite=overwrite,
-                materialize=materialize,
-            )
-        else:
-            kept = result.values[result.keep]
-            if result.report.column == "split":
-                column = dictionary_strings(kept)
-            else:
-                column = pa.array(kept.astype(np.int16), type=pa.int16())
-            out = write_derived_table(
-                src,
-                result.keep,
-                output,
-                step=step,
-                replace={result.report.column: column},
-                overwrite=overwrite,
-                materialize=materialize,
-            )
+        out = write_kept(
+            src, result, output, "split", params, rep, overwrite=overwrite, materialize=materialize
+        )
     log.info("%s", rep.summary())
     return out, rep

@@ -30,12 +30,14 @@ import numpy as np
 import numpy.typing as npt
 
 from labeltools._codes import str_codes
+from labeltools._records import attrs
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, heading_bin, pose_arrays
 
 if TYPE_CHECKING:
     import pandas as pd
+    import pyarrow as pa
 
     from labeltools.dataset import Dataset
 
@@ -411,19 +413,14 @@ class ThinReport:
 
     def to_json(self) -> dict[str, Any]:
         return {
-            "frames_before": self.frames_before,
-            "frames_after": self.frames_after,
+            **attrs(self, "frames_before frames_after"),
             "removed_by_cap": self.capped_removed,
             "nonfinite_pose_dropped": self.nonfinite_dropped,
-            "cells_occupied": self.cells_occupied,
-            "cells_capped": self.cells_capped,
-            "max_density_before": self.max_density_before,
-            "max_density_after": self.max_density_after,
-            "cell": self.cell,
-            "cell_is_default": self.cell_is_default,
-            "yaw_bins": self.yaw_bins,
-            "by_sequence": self.by_sequence,
-            "time_source": self.time_source,
+            **attrs(
+                self,
+                "cells_occupied cells_capped max_density_before max_density_after cell "
+                "cell_is_default yaw_bins by_sequence time_source",
+            ),
             "occupied_cells_preserved": True,
         }
 
@@ -457,6 +454,10 @@ class ThinResult:
     def apply(self, frames: pd.DataFrame) -> pd.DataFrame:
         """The kept frames, in their original order, with a fresh index."""
         return frames[self.keep].reset_index(drop=True)
+
+    def arrow_columns(self) -> dict[str, pa.Array]:
+        """None: thinning only drops rows."""
+        return {}
 
 
 def _times(frames: pd.DataFrame) -> tuple[IntArray | None, str]:
@@ -543,14 +544,8 @@ def thin_dataset(
     ``image_roots`` overrides the input's named image roots (see
     :func:`labeltools.dataset.write_derived`). Returns the output path and the report.
     """
-    from labeltools.dataset import (
-        Dataset,
-        Step,
-        deriving_source,
-        source_inputs,
-        write_derived,
-        write_derived_table,
-    )
+    from labeltools.dataset import Dataset
+    from labeltools.derived import deriving_source, write_kept
 
     with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         # A folder is read as Arrow: the kernel gets only the columns it reads, and the
@@ -568,27 +563,9 @@ def thin_dataset(
         )
         del frames  # the kernel's columns are not needed for the write
         rep = result.report
-        params: Mapping[str, Any] = {
-            "threshold": rep.threshold,
-            "cell": rep.cell,
-            "yaw_bins": rep.yaw_bins,
-            "by_sequence": rep.by_sequence,
-            "seed": rep.seed,
-        }
-        inputs = source_inputs(src)
-        step = Step(step="thin", parameters=params, inputs=inputs, summary=rep.to_json())
-        if isinstance(src, Dataset):
-            out = write_derived(
-                src,
-                result.apply(src.frames),
-                output,
-                step=step,
-                overwrite=overwrite,
-                materialize=materialize,
-            )
-        else:
-            out = write_derived_table(
-                src, result.keep, output, step=step, overwrite=overwrite, materialize=materialize
-            )
+        params = attrs(rep, "threshold cell yaw_bins by_sequence seed")
+        out = write_kept(
+            src, result, output, "thin", params, rep, overwrite=overwrite, materialize=materialize
+        )
     log.info("%s", rep.summary())
     return out, rep

@@ -184,7 +184,7 @@ def _iter_source(p: Path, *, stride: int) -> Iterator[tuple[str, UInt8Array | No
     frames between every ``stride``-th, which are only counted)."""
     import cv2
 
-    from labeltools.tracking.frames import image_files, image_problem, iter_frames
+    from labeltools.tracking.frames import image_files, iter_frames, read_checked
 
     if p.is_dir():
         files = image_files(p)
@@ -194,13 +194,7 @@ def _iter_source(p: Path, *, stride: int) -> Iterator[tuple[str, UInt8Array | No
                 "or a video of it"
             )
         for f in files:
-            problem = image_problem(f)
-            img = None if problem else cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise InputError(
-                    f"image {f} is {problem or 'not an image OpenCV can decode'}; remove or "
-                    "replace it"
-                )
+            img = read_checked(f, cv2.IMREAD_GRAYSCALE, f"image {f}")
             yield f.name, np.asarray(img, dtype=np.uint8)
         return
     for i, _, frame in iter_frames(p, grey=True):

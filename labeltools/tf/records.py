@@ -11,6 +11,7 @@ from typing import Any, Literal, TypeAlias
 import numpy as np
 import numpy.typing as npt
 
+from labeltools._records import attrs
 from labeltools._typing import BoolArray, FloatArray, IntArray
 from labeltools.errors import InputError, ParameterError
 from labeltools.sync.stamps import stamp_array
@@ -245,19 +246,11 @@ class TfEdge:
 
     def to_json(self) -> dict[str, Any]:
         """The edge's summary (no samples), for reports and cards."""
-        return {
-            "parent": self.parent,
-            "child": self.child,
-            "static": self.static,
-            "count": self.count,
-            "start_ns": self.start_ns,
-            "end_ns": self.end_ns,
-            "rate_hz": self.rate_hz,
-            "max_interval_ns": self.max_interval_ns,
-            "duplicates": self.duplicates,
-            "reordered": self.reordered,
-            "dropped": self.dropped,
-        }
+        return attrs(
+            self,
+            "parent child static count start_ns end_ns rate_hz max_interval_ns duplicates "
+            "reordered dropped",
+        )
 
 
 @dataclass(frozen=True)

@@ -192,6 +192,20 @@ def image_problem(path: PathLike) -> str | None:
     return None if img is not None else "not an image OpenCV can decode"
 
 
+def read_checked(path: Path, flags: int, what: str) -> Any:
+    """``cv2.imread(path, flags)`` after :func:`image_problem`; an InputError "``what`` is
+    <the problem>; remove or replace it" when the file is not a usable image."""
+    import cv2
+
+    problem = image_problem(path)
+    img = None if problem else cv2.imread(str(path), flags)
+    if img is None:
+        raise InputError(
+            f"{what} is {problem or 'not an image OpenCV can decode'}; remove or replace it"
+        )
+    return img
+
+
 def _png_problem(b: memoryview) -> str | None:
     n = len(b)
     pos = len(_PNG_SIGNATURE)
@@ -433,13 +447,7 @@ def _iter_dir(
             stamps.append(ts)
     shape: tuple[int, ...] | None = None
     for i, (f, ts) in enumerate(zip(files, stamps, strict=True)):
-        problem = image_problem(f)
-        img = None if problem else cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise InputError(
-                f"image {f} (frame {i}) is {problem or 'not an image OpenCV can decode'}; "
-                "remove or replace it"
-            )
+        img = read_checked(f, cv2.IMREAD_UNCHANGED, f"image {f} (frame {i})")
         if img.dtype != np.uint8:
             img = cv2.convertScaleAbs(img, alpha=255.0 / max(1, int(img.max())))
         if shape is None:
