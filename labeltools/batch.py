@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self, TypeAlias
 
 from labeltools._io import OutputKind, work_dir
 from labeltools._parallel import ParallelOptions, Task, TaskOutcome, run_tasks
@@ -291,6 +291,16 @@ class SessionsReport:
     name_key: ClassVar[str] = "sequence"
     """The key of a session's name in its summary."""
 
+    @classmethod
+    def of(cls, out: PathLike, result: BatchResult) -> Self:
+        """The report of the run ``result`` into ``out``."""
+        return cls(
+            output=Path(out),
+            sessions=tuple(r.summary for r in result.done),
+            failed=result.failed,
+            reused=result.reused,
+        )
+
     @property
     def warnings(self) -> tuple[str, ...]:
         said = [f"{s[self.name_key]}: {w}" for s in self.sessions for w in s["warnings"]]
@@ -299,6 +309,19 @@ class SessionsReport:
     def outcome(self) -> list[str]:
         """The summary's sentences on reused and failed sessions."""
         return outcome_sentences(self.reused, self.failed, "session")
+
+    def headline(self) -> str:
+        """The summary's first sentence: what was written where."""
+        raise NotImplementedError
+
+    def session_sentence(self, session: dict[str, Any]) -> str:
+        """The summary's sentence on one session: its name and its own summary."""
+        return f"{session[self.name_key]}: {session['summary']}"
+
+    def summary(self) -> str:
+        """The headline, the reused and failed sessions, then a sentence per session."""
+        sentences = [self.headline(), *self.outcome()]
+        return " ".join(sentences + [self.session_sentence(s) for s in self.sessions])
 
 
 def outcome_sentences(reused: int, failed: Sequence[Failure], word: str) -> list[str]:

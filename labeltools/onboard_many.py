@@ -62,14 +62,11 @@ class SyncManyReport(SessionsReport):
     def frames(self) -> int:
         return sum(int(s["report"]["n_labelled"]) for s in self.sessions)
 
-    def summary(self) -> str:
-        parts = [
+    def headline(self) -> str:
+        return (
             f"Labelled {self.frames:,} frames of {len(self.sessions)} session(s) into "
-            f"{self.output}.",
-            *self.outcome(),
-        ]
-        parts += [f"{s['sequence']}: {s['summary']}" for s in self.sessions]
-        return " ".join(parts)
+            f"{self.output}."
+        )
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -161,12 +158,7 @@ def sync_many(
         out, jobs, options=batch, inputs=inputs, kind="dataset", overwrite=overwrite,
         callbacks=callbacks,
     ) as (root, result):  # fmt: skip
-        report = SyncManyReport(
-            output=Path(out),
-            sessions=tuple(r.summary for r in result.done),
-            failed=result.failed,
-            reused=result.reused,
-        )
+        report = SyncManyReport.of(out, result)
         fingerprints = {p: fp for r in result.done for p, fp in r.fingerprints.items()}
         card = _card(report, options, fingerprints, batch, onboard_camera)
         parts = [r.part for r in result.done if r.part is not None]

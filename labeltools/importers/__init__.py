@@ -19,9 +19,9 @@ type are cheap to import. Formats, conventions and citations: ``docs/datasets/``
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from labeltools._lazy import LazyExports
 from labeltools.importers._options import CambridgeOptions, ColdOptions, SevenScenesOptions
 from labeltools.importers._report import BadLine, ImportReport
 
@@ -57,16 +57,4 @@ _LAZY = {
 _SUBMODULES = {"cambridge", "cold", "sevenscenes"}
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    elif name in _SUBMODULES:
-        value = importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__, *_SUBMODULES})
+__getattr__, __dir__ = LazyExports(__name__, _LAZY, modules=_SUBMODULES, names=__all__).hooks()

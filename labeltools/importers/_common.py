@@ -41,6 +41,7 @@ __all__ = [
     "DirScan",
     "ImportStep",
     "Listing",
+    "SceneSource",
     "as_mask",
     "categorical",
     "category_counts",
@@ -53,9 +54,11 @@ __all__ = [
     "from_codes",
     "link_error",
     "null_int64",
+    "pose_columns",
     "raise_or_skip",
     "read_listing",
     "scan_dir",
+    "scene_report",
     "scene_step",
     "split_fields",
     "to_float",
@@ -359,6 +362,20 @@ def category_counts(series: pd.Series[Any]) -> dict[str, int]:
     return {str(c): int(k) for c, k in zip(cat.categories, counts, strict=True)}
 
 
+#: The quaternion's columns, w first.
+_QUAT = ("qw", "qx", "qy", "qz")
+
+
+def pose_columns(
+    x: FloatArray, y: FloatArray, yaw: FloatArray, z: FloatArray, q: FloatArray
+) -> dict[str, FloatArray]:
+    """The frames schema's pose columns in its order: ``x y yaw z``, then ``qw qx qy qz``.
+
+    ``q`` is the (n, 4) orientation quaternion, w first.
+    """
+    return {"x": x, "y": y, "yaw": yaw, "z": z, **{k: q[:, i] for i, k in enumerate(_QUAT)}}
+
+
 def null_int64(n: int) -> pd.arrays.IntegerArray:
     """``n`` nulls as a nullable Int64 array (e.g. ``timestamp_ns`` of untimed frames)."""
     import pandas as pd
@@ -401,34 +418,80 @@ class ImportStep:
     """The camera the images are from (the card's ``onboard_camera``), when the source says."""
 
 
+@dataclass(frozen=True)
+class SceneSource:
+    """What a one-scene importer (Cambridge, 7-Scenes) writes about its source on the card."""
+
+    step: str
+    """The step's name in the provenance, e.g. ``import cambridge``."""
+    title: str
+    """The dataset's name; the card is named ``"<title> <scene folder name>"`` by default."""
+    source: str
+    """The card's ``source_dataset``: the dataset and its paper."""
+    columns: Mapping[str, str]
+    """The importer's own columns and what they mean."""
+    facts: Mapping[str, Any]
+    """Further card facts (paths, the pose convention, ...)."""
+
+
+def scene_report(
+    frames: pd.DataFrame,
+    scene: SceneSource,
+    *,
+    inputs: Iterable[PathLike],
+    counts: Mapping[str, int],
+    keys: Sequence[str],
+    splits: Iterable[str],
+    skipped: Sequence[BadLine],
+    found: Mapping[str, tuple[str, ...]],
+    notes: Sequence[str],
+) -> ImportReport:
+    """The :class:`ImportReport` of a one-scene import, whose ``frames`` are parsed.
+
+    The report's source is the step's (``import 7scenes`` -> ``7scenes``); ``counts`` are
+    given in the order of ``keys``; frames are counted per sequence (sorted) and per split,
+    for every split in ``splits`` (0 for a split without frames). ``found`` are the examples.
+    """
+    per_seq = category_counts(frames["sequence"])
+    per_split = category_counts(frames["split"])
+    return ImportReport(
+        source=scene.step.removeprefix("import "),
+        inputs=tuple(str(p) for p in inputs),
+        frames=len(frames),
+        counts={k: int(counts[k]) for k in keys},
+        per_sequence=dict(sorted(per_seq.items())),
+        per_split={s: per_split.get(s, 0) for s in splits},
+        skipped=tuple(skipped),
+        examples=found,
+        notes=tuple(notes),
+    )
+
+
 def scene_step(
     scenedir: PathLike,
     report: ImportReport,
     opts: Any,
+    scene: SceneSource,
     *,
-    step: str,
-    title: str,
     name: str | None,
-    columns: Mapping[str, str],
-    source: str,
-    facts: Mapping[str, Any],
     camera: OnboardCamera,
 ) -> ImportStep:
     """The :class:`ImportStep` of a one-scene import (Cambridge, 7-Scenes) from ``scenedir``.
 
     The card is named ``name`` or ``"<title> <scene folder name>"``; the parameters are the
     scene directory then the options (a dataclass); the inputs are the listings the report
-    read and the tree is the scene; ``extra`` is ``source_dataset``, ``scene``, then ``facts``.
+    read and the tree is the scene; ``extra`` is ``source_dataset``, ``scene``, then the
+    scene's facts.
     """
-    scene = Path(scenedir).resolve().name
+    folder = Path(scenedir).resolve().name
     return ImportStep(
-        step=step,
-        name=name or f"{title} {scene}",
+        step=scene.step,
+        name=name or f"{scene.title} {folder}",
         parameters={"scenedir": str(scenedir), **dataclasses.asdict(opts)},
         inputs=report.inputs,
         trees=[scenedir],
-        columns=columns,
-        extra={"source_dataset": source, "scene": scene, **facts},
+        columns=scene.columns,
+        extra={"source_dataset": scene.source, "scene": folder, **scene.facts},
         camera=camera,
     )
 

@@ -41,9 +41,9 @@ from labeltools.errors import InputError
 from labeltools.importers._common import (
     NUMBER,
     DirScan,
+    SceneSource,
     as_mask,
     categorical,
-    category_counts,
     check_input_dir,
     check_relative_paths,
     check_utf8_path,
@@ -53,9 +53,11 @@ from labeltools.importers._common import (
     from_codes,
     link_error,
     null_int64,
+    pose_columns,
     raise_or_skip,
     read_listing,
     scan_dir,
+    scene_report,
     scene_step,
     split_fields,
     to_float,
@@ -108,6 +110,20 @@ _COUNTS = (
     "lines", "header_lines", "blank_lines", "bad_lines_skipped", "duplicate_images_skipped",
     "quat_renormalized", "positions_absurd_excluded", "positions_absurd_kept",
 )  # fmt: skip
+
+_SCENE = SceneSource(
+    step="import cambridge",
+    title="Cambridge Landmarks",
+    source="Cambridge Landmarks (Kendall, Grimes, Cipolla, PoseNet, ICCV 2015)",
+    columns=COLUMN_DOCS,
+    facts={
+        "image_paths": "absolute, into the scene directory (images are not copied)",
+        "pose": "x y z = camera centre in the scene's SfM frame; quaternion = camera-to-"
+        "world R_wc = R(WPQR)^T; the camera looks along its +z (OpenCV/VisualSFM)",
+        "yaw": "heading of the optical axis about the scene's z; meaningful only where the "
+        "scene's z is up",
+    },
+)
 
 
 def _bad_reason(text: str) -> str:
@@ -418,34 +434,17 @@ def _parse(root: Path, opts: CambridgeOptions) -> tuple[pd.DataFrame, ImportRepo
             "sequence": categorical(seq),
             "timestamp_ns": null_int64(n),
             "image_path": image_paths.to_pandas(),
-            "x": vals[:, 0],
-            "y": vals[:, 1],
-            "yaw": yaw,
-            "z": vals[:, 2],
-            "qw": q_wc[:, 0],
-            "qx": q_wc[:, 1],
-            "qy": q_wc[:, 2],
-            "qz": q_wc[:, 3],
+            **pose_columns(vals[:, 0], vals[:, 1], yaw, vals[:, 2], q_wc),
             "split": from_codes(file_of, listed.splits),
             "pose_source": constant_categorical(POSE_SOURCE, n),
             "quat_renormalized": renorm,
             "position_absurd": absurd,
         }
     )
-    per_seq = category_counts(frames["sequence"])
-    per_split = category_counts(frames["split"])
-    report = ImportReport(
-        source="cambridge",
-        inputs=tuple(str(p) for p in present.values()),
-        frames=n,
-        counts={key: int(counts[key]) for key in _COUNTS},
-        per_sequence=dict(sorted(per_seq.items())),
-        per_split={s: per_split.get(s, 0) for s in present},
-        skipped=skipped,
-        examples=ex,
-        notes=tuple(notes),
-    )
-    return frames, report
+    return frames, scene_report(
+        frames, _SCENE, inputs=present.values(), counts=counts, keys=_COUNTS, splits=present,
+        skipped=skipped, found=ex, notes=notes,
+    )  # fmt: skip
 
 
 def parse_cambridge(
@@ -520,24 +519,7 @@ def import_cambridge(
         max_abs_position=max_abs_position, skip_bad_lines=skip_bad_lines,
     )  # fmt: skip
     frames, report = _parse(Path(scenedir), opts)
-    step = scene_step(
-        scenedir,
-        report,
-        opts,
-        step="import cambridge",
-        title="Cambridge Landmarks",
-        name=name,
-        columns=COLUMN_DOCS,
-        source="Cambridge Landmarks (Kendall, Grimes, Cipolla, PoseNet, ICCV 2015)",
-        facts={
-            "image_paths": "absolute, into the scene directory (images are not copied)",
-            "pose": "x y z = camera centre in the scene's SfM frame; quaternion = camera-to-"
-            "world R_wc = R(WPQR)^T; the camera looks along its +z (OpenCV/VisualSFM)",
-            "yaw": "heading of the optical axis about the scene's z; meaningful only where the "
-            "scene's z is up",
-        },
-        camera=_camera(),
-    )
+    step = scene_step(scenedir, report, opts, _SCENE, name=name, camera=_camera())
     return write_import(
         frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
     )

@@ -29,18 +29,20 @@ from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.importers._common import (
     NUMBER,
+    SceneSource,
     as_mask,
     categorical,
-    category_counts,
     check_input_dir,
     check_utf8_path,
     constant_categorical,
     examples,
     link_error,
     null_int64,
+    pose_columns,
     raise_or_skip,
     read_listing,
     scan_dir,
+    scene_report,
     scene_step,
     to_float,
     write_import,
@@ -80,6 +82,19 @@ _COUNTS = (
     "lines", "bad_lines_skipped", "images_missing", "rotations_orthonormalized",
     "sequences_missing", "sequences_unsplit",
 )  # fmt: skip
+
+_SCENE = SceneSource(
+    step="import 7scenes",
+    title="7-Scenes",
+    source="Microsoft 7-Scenes (Shotton et al., CVPR 2013)",
+    columns=COLUMN_DOCS,
+    facts={
+        "image_paths": "absolute, to frame-XXXXXX.color.png in the scene tree (not copied)",
+        "pose": "camera-to-world 4x4 from frame-XXXXXX.pose.txt; camera looks along +z",
+        "world_up": "not z: the KinectFusion world frame has y roughly down; yaw is the "
+        "optical axis heading about world z and not a ground-plane heading",
+    },
+)
 
 
 def _read_splits(root: Path, *, bad: list[BadLine]) -> tuple[dict[str, str], dict[str, Path]]:
@@ -400,36 +415,19 @@ def _parse(root: Path, opts: SevenScenesOptions) -> tuple[pd.DataFrame, ImportRe
             "sequence": categorical(pa.array(seq_arr, type=pa.string())),
             "timestamp_ns": null_int64(n),
             "image_path": image_paths,
-            "x": mats[:, 0, 3],
-            "y": mats[:, 1, 3],
-            "yaw": yaw,
-            "z": mats[:, 2, 3],
-            "qw": q[:, 0],
-            "qx": q[:, 1],
-            "qy": q[:, 2],
-            "qz": q[:, 3],
+            **pose_columns(mats[:, 0, 3], mats[:, 1, 3], yaw, mats[:, 2, 3], q),
             "split": categorical(pa.array(splits, type=pa.string())),
             "pose_source": constant_categorical(POSE_SOURCE, n),
             "image_exists": exist_arr,
             "rotation_orthonormalized": fix,
         }
     )
-    per_seq = category_counts(frames["sequence"])
-    per_split = category_counts(frames["split"])
     notes = [] if split_files else ["No TrainSplit.txt/TestSplit.txt: split is null."]
     notes.append("World frame is the KinectFusion frame (z not up): yaw is not a ground heading.")
-    report = ImportReport(
-        source="7scenes",
-        inputs=tuple([*(str(p) for p in split_files.values()), *(str(d) for d in seq_dirs)]),
-        frames=n,
-        counts={k: int(counts[k]) for k in _COUNTS},
-        per_sequence=dict(sorted(per_seq.items())),
-        per_split={s: per_split.get(s, 0) for s in split_files},
-        skipped=tuple(skipped),
-        examples=ex,
-        notes=tuple(notes),
-    )
-    return frames, report
+    return frames, scene_report(
+        frames, _SCENE, inputs=[*split_files.values(), *seq_dirs], counts=counts, keys=_COUNTS,
+        splits=split_files, skipped=skipped, found=ex, notes=notes,
+    )  # fmt: skip
 
 
 def parse_7scenes(
@@ -503,23 +501,7 @@ def import_7scenes(
     """
     opts = SevenScenesOptions(require_images=require_images, skip_bad_lines=skip_bad_lines)
     frames, report = _parse(Path(scenedir), opts)
-    step = scene_step(
-        scenedir,
-        report,
-        opts,
-        step="import 7scenes",
-        title="7-Scenes",
-        name=name,
-        columns=COLUMN_DOCS,
-        source="Microsoft 7-Scenes (Shotton et al., CVPR 2013)",
-        facts={
-            "image_paths": "absolute, to frame-XXXXXX.color.png in the scene tree (not copied)",
-            "pose": "camera-to-world 4x4 from frame-XXXXXX.pose.txt; camera looks along +z",
-            "world_up": "not z: the KinectFusion world frame has y roughly down; yaw is the "
-            "optical axis heading about world z and not a ground-plane heading",
-        },
-        camera=published_camera(),
-    )
+    step = scene_step(scenedir, report, opts, _SCENE, name=name, camera=published_camera())
     return write_import(
         frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
     )

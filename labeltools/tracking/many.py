@@ -52,16 +52,16 @@ class TrackManyReport(SessionsReport):
 
     name_key: ClassVar[str] = "name"
 
-    def summary(self) -> str:
+    def headline(self) -> str:
         frames = sum(int(s["n_frames"]) for s in self.sessions)
         tracked = sum(int(s["n_tracked"]) for s in self.sessions)
-        parts = [
+        return (
             f"Tracked {len(self.sessions)} session(s) into {self.output}: {tracked:,} of "
-            f"{frames:,} frames tracked.",
-            *self.outcome(),
-        ]
-        parts += [f"{s['name']}.parquet: {s['summary']}" for s in self.sessions]
-        return " ".join(parts)
+            f"{frames:,} frames tracked."
+        )
+
+    def session_sentence(self, session: dict[str, Any]) -> str:
+        return f"{session['name']}.parquet: {session['summary']}"
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -172,12 +172,7 @@ def track_many(
         callbacks=callbacks,
     ) as (_, result):  # fmt: skip
         pass
-    return TrackManyReport(
-        output=Path(out),
-        sessions=tuple(r.summary for r in result.done),
-        failed=result.failed,
-        reused=result.reused,
-    )
+    return TrackManyReport.of(out, result)
 
 
 def _track_one(

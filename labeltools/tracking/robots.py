@@ -212,10 +212,7 @@ def robot_segments(
     another ``robot``'s marker, and that marker's height as its apparent size says (used
     with ``estimate_height``)."""
     segs = [(s, at_height(g, robot.height)) for s, g in segments]
-    height = marker_height(corners, have, segs, robot, noise, cfg)
-    if cfg.estimate_height and height is not None:
-        segs = [(s, at_height(g, height.height)) for s, g in segs]
-    return segs, height
+    return marker_height(corners, have, segs, robot, noise, cfg)
 
 
 def robot_track(run: RobotRun) -> RobotTrack:

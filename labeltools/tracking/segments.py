@@ -41,13 +41,17 @@ def marker_height(
     robot: RobotSpec,
     noise: FitNoise,
     cfg: TrackConfig,
-) -> HeightEstimate | None:
-    """The marker height its apparent size gives, in the longest segment with a camera."""
-    if cfg.naive_floor:
-        return None
+) -> tuple[Segments, HeightEstimate | None]:
+    """The marker height its apparent size gives, in the longest segment with a camera.
+
+    Returns:
+        ``(segments, height)``: the segments moved to the measured height when
+        ``cfg.estimate_height`` asks for it (else as given), and the measurement (None
+        with ``naive_floor`` or where no segment allows one).
+    """
     best: tuple[int, HeightEstimate] | None = None
     for k, (_, g) in enumerate(segments):
-        if g is None or g.camera is None or g.img_to_plane is not None:
+        if cfg.naive_floor or g is None or g.camera is None or g.img_to_plane is not None:
             continue
         sel = have & in_segment(len(corners), segments, k)
         if sel.sum() < 3 or (best is not None and sel.sum() <= best[0]):
@@ -55,7 +59,12 @@ def marker_height(
         est = estimate_height(corners[sel], g.camera, size=robot.size, noise=noise)
         if est is not None:
             best = (int(sel.sum()), est)
-    return None if best is None else best[1]
+    if best is None:
+        return segments, None
+    height = best[1]
+    if cfg.estimate_height:
+        segments = [(s, at_height(g, height.height)) for s, g in segments]
+    return segments, height
 
 
 def refine(
@@ -122,16 +131,12 @@ def choose_cameras(
         still fit the anchors within ``noise.warn_px``); the marker height its apparent
         size gives (through the cameras used); each segment's refinement, by first frame.
     """
-    height = marker_height(corners, have, segments, arena.robot, noise, cfg)
-    if cfg.estimate_height and height is not None:
-        segments = [(s, at_height(g, height.height)) for s, g in segments]
+    segments, height = marker_height(corners, have, segments, arena.robot, noise, cfg)
     refined = refine(corners, have, segments, arena, medians)
     if cfg.refine_camera:
         # A refinement that no longer fits the anchors is not used (see SelfCheck).
         fits = {s: r for s, r in refined.items() if r.anchor_rms_after <= noise.warn_px}
         segments = [(s, with_camera(g, fits.get(s))) for s, g in segments]
         # The apparent size again, through the refined camera.
-        height = marker_height(corners, have, segments, arena.robot, noise, cfg)
-        if cfg.estimate_height and height is not None:
-            segments = [(s, at_height(g, height.height)) for s, g in segments]
+        segments, height = marker_height(corners, have, segments, arena.robot, noise, cfg)
     return segments, height, refined

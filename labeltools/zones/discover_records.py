@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from labeltools._typing import BoolArray, IntArray, Units
 from labeltools.errors import ParameterError
+from labeltools.zones.options import unit_scale
 
 if TYPE_CHECKING:
     from typing import Unpack
@@ -35,7 +36,6 @@ DEFAULT_MAX_HOLE_M = 2.0
 #: Most raster cells per connected part of the floor; above it the cell is enlarged.
 DEFAULT_MAX_CELLS = 16_000_000
 
-_UNIT_SCALE: dict[str, float] = {"m": 1.0, "mm": 1000.0}
 #: Raster value of cells outside the free space.
 OUTSIDE = -1
 #: Raster value of free cells in specks too small for a room (their frames join a room).
@@ -110,7 +110,7 @@ class DiscoverOptions:
         Raises:
             ParameterError: unknown ``units``; ``min_room_width`` not above the door width.
         """
-        scale = _unit_scale(units)
+        scale = unit_scale(units)
 
         def length(value: float | None, default_m: float) -> float:
             return default_m * scale if value is None else float(value)
@@ -148,12 +148,6 @@ class DiscoverParams(TypedDict, total=False):
     min_room_area: float | None
     max_hole: float | None
     max_cells: int
-
-
-def _unit_scale(units: str) -> float:
-    if units not in _UNIT_SCALE:
-        raise ParameterError(f"units must be 'm' or 'mm', got {units!r}")
-    return _UNIT_SCALE[units]
 
 
 # ----------------------------------------------------------------------------- results

@@ -32,6 +32,7 @@ __all__ = [
     "ZoneOptions",
     "ZoneParams",
     "ZoneResult",
+    "unit_scale",
 ]
 
 Axis: TypeAlias = Literal["auto", "x", "y"]
@@ -130,12 +131,12 @@ class ZoneOptions:
 
     def cell_in(self, units: Units) -> float:
         """The cell side in ``units``: ``cell``, or 0.15 m in that unit."""
-        return DEFAULT_CELL_M * _unit_scale(units) if self.cell is None else float(self.cell)
+        return DEFAULT_CELL_M * unit_scale(units) if self.cell is None else float(self.cell)
 
     def yaw_scale_in(self, units: Units) -> float:
         """The heading scale in ``units``: ``yaw_scale``, or 1 m in that unit."""
         if self.yaw_scale is None:
-            return DEFAULT_YAW_SCALE_M * _unit_scale(units)
+            return DEFAULT_YAW_SCALE_M * unit_scale(units)
         return float(self.yaw_scale)
 
 
@@ -166,7 +167,12 @@ def _check_k_range(k_range: tuple[int, int]) -> tuple[int, int]:
     return k_min, k_max
 
 
-def _unit_scale(units: str) -> float:
+def unit_scale(units: str) -> float:
+    """How many of ``units`` (``m`` or ``mm``) make a metre.
+
+    Raises:
+        ParameterError: ``units`` is neither.
+    """
     if units not in _UNIT_SCALE:
         raise ParameterError(f"units must be 'm' or 'mm', got {units!r}")
     return _UNIT_SCALE[units]
