@@ -3,6 +3,7 @@ in a visual-localisation layout (Cambridge, 7-Scenes, TUM, COLMAP, kapture)."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -18,12 +19,12 @@ from labeltools.cli._common import (
     progress,
     report_done,
 )
+from labeltools.exports import ExportOptions, ShardOptions, TumOptions
 
 if TYPE_CHECKING:
     from pathlib import Path
 
     from labeltools.dataset import Dataset
-    from labeltools.exports import ExportReport
 
 _SHARD_MB_LIMIT = 1e6  # 1 TB: far above any sensible shard, small enough for an int
 
@@ -31,7 +32,7 @@ _SHARD_MB_LIMIT = 1e6  # 1 TB: far above any sensible shard, small enough for an
 shard_mb_option = click.option(
     "--max-shard-mb",
     type=finite(min=0, max=_SHARD_MB_LIMIT, min_open=True),
-    default=500.0,
+    default=ShardOptions.max_shard_bytes / 1e6,
     show_default=True,
     help="Upper bound of one shard file in MB (10^6 bytes); an image larger than this "
     "gets a shard of its own.",
@@ -74,27 +75,26 @@ def _read(
 
 
 def _export(
-    exporter: Callable[..., tuple[Path, ExportReport]],
+    exporter: Callable[..., tuple[Path, Any]],
+    kind: type[ExportOptions],
+    label: str = "Writing poses and images",
+    *,
     dataset: str,
     output: str,
-    *,
-    label: str,
-    max_shard_mb: float,
-    overwrite: bool,
     image_roots: dict[str, str] | None = None,
-    **options: Any,
+    max_shard_mb: float | None = None,
+    **flags: Any,
 ) -> None:
-    """Run ``exporter`` on DATASET with a progress bar, then show its report."""
-    ds = _read(dataset, output, overwrite, image_roots)
+    """Run ``exporter`` on DATASET with a progress bar, then show its report.
+
+    The options are a ``kind`` made of ``flags`` (its fields) and ``max_shard_mb`` (in MB).
+    """
+    if max_shard_mb is not None:
+        flags["max_shard_bytes"] = max(1, round(max_shard_mb * 1e6))
+    options = kind(**flags)
+    ds = _read(dataset, output, options.overwrite, image_roots)
     with progress(len(ds), label) as update:
-        _, report = exporter(
-            ds,
-            output,
-            max_shard_bytes=max(1, round(max_shard_mb * 1e6)),
-            overwrite=overwrite,
-            progress=update,
-            **options,
-        )
+        _, report = exporter(ds, output, dataclasses.replace(options, progress=update))
     report_done(report, wrote=output)
 
 
@@ -105,15 +105,7 @@ def _export(
 @unsplit_option
 @overwrite_option
 @image_root_option(READ_ROOT_HELP)
-def hf(
-    *,
-    dataset: str,
-    output: str,
-    max_shard_mb: float,
-    unsplit_as: str | None,
-    overwrite: bool,
-    image_roots: dict[str, str],
-) -> None:
+def hf(**flags: Any) -> None:
     """Hugging Face layout: data/<split>-00000-of-000NN.parquet + README.md.
 
     Images are embedded (the folder is self-contained); the README's YAML maps each split
@@ -127,16 +119,7 @@ def hf(
     """
     from labeltools.exports.hf import export_hf
 
-    _export(
-        export_hf,
-        dataset,
-        output,
-        label="Writing Parquet shards",
-        max_shard_mb=max_shard_mb,
-        overwrite=overwrite,
-        image_roots=image_roots,
-        unsplit_as=unsplit_as,
-    )
+    _export(export_hf, ShardOptions, "Writing Parquet shards", **flags)
 
 
 @export_group.command("webdataset")
@@ -151,16 +134,7 @@ def hf(
 @unsplit_option
 @overwrite_option
 @image_root_option(READ_ROOT_HELP)
-def webdataset(
-    *,
-    dataset: str,
-    output: str,
-    max_shard_mb: float,
-    max_shard_frames: int | None,
-    unsplit_as: str | None,
-    overwrite: bool,
-    image_roots: dict[str, str],
-) -> None:
+def webdataset(**flags: Any) -> None:
     """WebDataset tar shards: <split>-000000.tar, each sample <key>.png + <key>.json.
 
     The JSON holds frame_id, sequence, timestamp_ns, split, units, pose (x, y, yaw, ...),
@@ -172,17 +146,7 @@ def webdataset(
     """
     from labeltools.exports.webdataset import export_webdataset
 
-    _export(
-        export_webdataset,
-        dataset,
-        output,
-        label="Writing tar shards",
-        max_shard_mb=max_shard_mb,
-        overwrite=overwrite,
-        image_roots=image_roots,
-        max_shard_frames=max_shard_frames,
-        unsplit_as=unsplit_as,
-    )
+    _export(export_webdataset, ShardOptions, "Writing tar shards", **flags)
 
 
 # ----------------------------------------------------------------------------- localisation
@@ -220,25 +184,9 @@ def _split_export(f: F) -> F:
     return f
 
 
-def _export_poses(
-    exporter: Callable[..., tuple[Path, Any]],
-    dataset: str,
-    output: str,
-    *,
-    overwrite: bool,
-    image_roots: dict[str, str] | None = None,
-    **options: Any,
-) -> None:
-    """Run a visual-localisation ``exporter`` with a progress bar, then show its report."""
-    ds = _read(dataset, output, overwrite, image_roots)
-    with progress(len(ds), "Writing poses and images") as update:
-        _, report = exporter(ds, output, overwrite=overwrite, progress=update, **options)
-    report_done(report, wrote=output)
-
-
 @export_group.command("cambridge")
 @_split_export
-def cambridge(*, dataset: str, output: str, **options: Any) -> None:
+def cambridge(**flags: Any) -> None:
     """Cambridge Landmarks layout: dataset_train.txt / dataset_test.txt + images.
 
     Each line is `image X Y Z W P Q R`: the camera centre in metres and the world-to-camera
@@ -251,12 +199,12 @@ def cambridge(*, dataset: str, output: str, **options: Any) -> None:
     """
     from labeltools.exports.cambridge import export_cambridge
 
-    _export_poses(export_cambridge, dataset, output, **options)
+    _export(export_cambridge, ExportOptions, **flags)
 
 
 @export_group.command("7scenes")
 @_split_export
-def sevenscenes(*, dataset: str, output: str, **options: Any) -> None:
+def sevenscenes(**flags: Any) -> None:
     """7-Scenes layout: seq-XX/frame-XXXXXX.color.png + .pose.txt, TrainSplit/TestSplit.txt.
 
     Pose files are 4x4 camera-to-world matrices in metres. Each (sequence, split) pair
@@ -269,7 +217,7 @@ def sevenscenes(*, dataset: str, output: str, **options: Any) -> None:
     """
     from labeltools.exports.sevenscenes import export_7scenes
 
-    _export_poses(export_7scenes, dataset, output, **options)
+    _export(export_7scenes, ExportOptions, **flags)
 
 
 @export_group.command("tum")
@@ -278,22 +226,14 @@ def sevenscenes(*, dataset: str, output: str, **options: Any) -> None:
 @click.option(
     "--pose",
     type=click.Choice(["body", "camera"]),
-    default="body",
+    default=TumOptions.pose,
     show_default=True,
     help="Robot (body) poses, or onboard camera poses (needs the camera's mount).",
 )
 @camera_option
 @overwrite_option
 @image_root_option(READ_ROOT_HELP)
-def tum(
-    *,
-    dataset: str,
-    output: str,
-    pose: str,
-    onboard_camera: str | None,
-    overwrite: bool,
-    image_roots: dict[str, str],
-) -> None:
+def tum(**flags: Any) -> None:
     """TUM trajectories: <sequence>.txt with `timestamp tx ty tz qx qy qz qw` lines.
 
     One file per sequence, every frame in time order whatever its split; seconds, metres,
@@ -307,20 +247,12 @@ def tum(
     """
     from labeltools.exports.tum import export_tum
 
-    _export_poses(
-        export_tum,
-        dataset,
-        output,
-        overwrite=overwrite,
-        image_roots=image_roots,
-        pose=pose,
-        onboard_camera=onboard_camera,
-    )
+    _export(export_tum, TumOptions, **flags)
 
 
 @export_group.command("colmap")
 @_split_export
-def colmap(*, dataset: str, output: str, **options: Any) -> None:
+def colmap(**flags: Any) -> None:
     """COLMAP text models sparse/<split>/ with known poses, images/, hloc query lists.
 
     images.txt holds world-to-camera poses (QW QX QY QZ, T = -R_cw C in metres);
@@ -335,12 +267,12 @@ def colmap(*, dataset: str, output: str, **options: Any) -> None:
     """
     from labeltools.exports.colmap import export_colmap
 
-    _export_poses(export_colmap, dataset, output, **options)
+    _export(export_colmap, ExportOptions, **flags)
 
 
 @export_group.command("kapture")
 @_split_export
-def kapture(*, dataset: str, output: str, **options: Any) -> None:
+def kapture(**flags: Any) -> None:
     """kapture: mapping/ (train) and query/ (test) kaptures, other splits by name.
 
     Each has sensors/sensors.txt (the onboard camera), records_camera.txt,
@@ -353,4 +285,4 @@ def kapture(*, dataset: str, output: str, **options: Any) -> None:
     """
     from labeltools.exports.kapture import export_kapture
 
-    _export_poses(export_kapture, dataset, output, **options)
+    _export(export_kapture, ExportOptions, **flags)

@@ -20,25 +20,52 @@ metres in their target's convention, from the robot poses and the onboard camera
 (:mod:`labeltools.camera`), and return a :class:`PoseExportReport`. See
 ``docs/exports.md``. Importing this package does not import ``datasets``, ``webdataset``,
 ``evo``, ``kapture`` or ``pycolmap``: only :func:`to_hf` needs ``datasets``.
+
+Every exporter takes an :class:`ExportOptions` (:class:`ShardOptions` for the shard
+formats, :class:`TumOptions` for TUM), its fields as keywords, or both. The writers (NumPy,
+Arrow) are imported when first used, so the options are cheap to import.
 """
 
 from __future__ import annotations
 
-from labeltools.exports._common import ExportReport, SplitExport, plan_shards
-from labeltools.exports._poses import PoseExportReport, PoseSplit
-from labeltools.exports.cambridge import export_cambridge
-from labeltools.exports.colmap import export_colmap
-from labeltools.exports.hf import export_hf, to_hf
-from labeltools.exports.kapture import export_kapture
-from labeltools.exports.sevenscenes import export_7scenes
-from labeltools.exports.tum import export_tum
-from labeltools.exports.webdataset import export_webdataset
+from typing import TYPE_CHECKING
+
+from labeltools._lazy import LazyExports
+from labeltools.exports.options import (
+    ExportOptions,
+    ExportParams,
+    PoseParams,
+    ShardOptions,
+    ShardParams,
+    TumOptions,
+    TumParams,
+    WebDatasetParams,
+)
+
+if TYPE_CHECKING:
+    from labeltools.exports._common import ExportReport, SplitExport, plan_shards
+    from labeltools.exports._poses import PoseExportReport, PoseSplit
+    from labeltools.exports.cambridge import export_cambridge
+    from labeltools.exports.colmap import export_colmap
+    from labeltools.exports.hf import export_hf, to_hf
+    from labeltools.exports.kapture import export_kapture
+    from labeltools.exports.sevenscenes import export_7scenes
+    from labeltools.exports.tum import export_tum
+    from labeltools.exports.webdataset import export_webdataset
 
 __all__ = [
+    "ExportOptions",
+    "ExportParams",
     "ExportReport",
     "PoseExportReport",
+    "PoseParams",
     "PoseSplit",
+    "ShardOptions",
+    "ShardParams",
     "SplitExport",
+    "TumOptions",
+    "TumParams",
+    "WebDatasetParams",
     "export_7scenes",
     "export_cambridge",
     "export_colmap",
@@ -49,3 +76,32 @@ __all__ = [
     "plan_shards",
     "to_hf",
 ]
+
+_LAZY = {
+    "ExportReport": "_common",
+    "SplitExport": "_common",
+    "plan_shards": "_common",
+    "PoseExportReport": "_poses",
+    "PoseSplit": "_poses",
+    "export_cambridge": "cambridge",
+    "export_colmap": "colmap",
+    "export_hf": "hf",
+    "to_hf": "hf",
+    "export_kapture": "kapture",
+    "export_7scenes": "sevenscenes",
+    "export_tum": "tum",
+    "export_webdataset": "webdataset",
+}
+_SUBMODULES = {
+    "cambridge",
+    "colmap",
+    "hf",
+    "kapture",
+    "options",
+    "sevenscenes",
+    "tum",
+    "webdataset",
+}
+
+
+__getattr__, __dir__ = LazyExports(__name__, _LAZY, modules=_SUBMODULES, names=__all__).hooks()

@@ -1,8 +1,10 @@
 """What every exporter shares: frames per split, image files, shard plans, the card text.
 
-An exporter is :func:`start_export` (the dataset, its splits and images, checked before
-anything is written), :func:`write_shards` inside :func:`finish_export` (one shard set per
-split, in a temporary folder renamed into place), and its own shard writer.
+A shard exporter (Hugging Face, WebDataset) is :func:`export_shards` run on its
+:class:`ShardFormat`: :func:`start_export` (the dataset, its splits and images, checked
+before anything is written), then :func:`write_shards` inside :func:`finish_export` (one
+shard set per split, in a temporary folder renamed into place) with the format's own shard
+writer and side files.
 
 Exporters never guess a split: frames without one are refused unless the caller names
 the split they go to (``unsplit_as``), because putting them in "train" silently may put
@@ -23,21 +25,29 @@ import numpy as np
 
 from labeltools._io import atomic_dir, check_output
 from labeltools._typing import IntArray, PathLike
-from labeltools.errors import InputError, ParameterError
+from labeltools.errors import InputError
+from labeltools.exports.options import (
+    ExportOptions,
+    ShardOptions,
+    ShardParams,
+    WebDatasetParams,
+    check_shard_limits,
+    resolve_options,
+)
 
 if TYPE_CHECKING:
     from labeltools.dataset import Dataset
 
 __all__ = [
-    "DEFAULT_SHARD_BYTES",
     "SPLIT_ORDER",
     "Export",
     "ExportReport",
     "ImageFiles",
+    "ShardFormat",
     "ShardWriter",
     "SplitExport",
     "card_markdown",
-    "check_shard_limits",
+    "export_shards",
     "finish_export",
     "group_by_split",
     "image_files",
@@ -50,8 +60,6 @@ __all__ = [
     "write_shards",
 ]
 
-#: Default upper bound of one shard file (the Hub's recommended Parquet file size).
-DEFAULT_SHARD_BYTES = 500_000_000
 #: Splits come in this order, then any other split names sorted.
 SPLIT_ORDER = ("train", "val", "test")
 # What Hugging Face accepts as a split name; also safe as a file-name prefix.
@@ -231,15 +239,6 @@ def image_files(ds: Dataset, *, max_listed: int = 5) -> ImageFiles:
 # ----------------------------------------------------------------------------- shards
 
 
-def check_shard_limits(max_shard_bytes: int, max_shard_frames: int | None = None) -> None:
-    if isinstance(max_shard_bytes, bool) or not isinstance(max_shard_bytes, int | np.integer):
-        raise ParameterError(f"max_shard_bytes must be an integer, got {max_shard_bytes!r}")
-    if max_shard_bytes < 1:
-        raise ParameterError(f"max_shard_bytes must be at least 1, got {max_shard_bytes:,}")
-    if max_shard_frames is not None and max_shard_frames < 1:
-        raise ParameterError(f"max_shard_frames must be at least 1, got {max_shard_frames!r}")
-
-
 def plan_shards(
     sizes: Sequence[int] | IntArray,
     *,
@@ -351,6 +350,72 @@ def finish_export(
         unsplit=job.unsplit,
     )
     return Path(output), report
+
+
+@dataclass(frozen=True)
+class ShardFormat:
+    """What a shard exporter adds to :func:`export_shards`: its files and their costs."""
+
+    name: str
+    """The format in the report (``hf``, ``webdataset``); its exporter is ``export_<name>``."""
+    row_overhead: int
+    """Bytes a row costs besides its image (counted against the shard bound)."""
+    file_overhead: int
+    """Bytes a shard file costs besides its rows (kept out of the shard bound)."""
+    shard_name: Callable[[str, int, int], str]
+    """The file of the ``k``-th of ``n`` shards of a split, relative to the export folder."""
+    shard_writer: Callable[[Export, Callable[[int], None] | None], ShardWriter]
+    """Makes the writer of one shard of a job, given the progress callback."""
+    side_files: Callable[[Export, Mapping[str, SplitExport]], dict[str, str]]
+    """Name -> text of the files written after the shards (README.md, ...), in order."""
+    folders: tuple[str, ...] = ()
+    """Folders made before the shards are written."""
+    frame_limit: bool = False
+    """Whether the format takes ``max_shard_frames``."""
+
+
+def export_shards(
+    spec: ShardFormat,
+    dataset: Dataset | PathLike,
+    output: PathLike,
+    options: ExportOptions | None,
+    overrides: Mapping[str, Any],
+) -> tuple[Path, ExportReport]:
+    """Write ``dataset`` as the shards of ``spec``, one shard set per split, and its side files.
+
+    ``options`` and ``overrides`` are what ``export_<spec.name>`` was given (see
+    :class:`~labeltools.exports.ShardOptions`).
+
+    Raises:
+        TypeError: a keyword the exporter does not take.
+        ParameterError: a shard bound that is not a positive integer.
+        InputError: frames without a split (and no ``unsplit_as``), missing images.
+        OutputError: ``output`` exists, is an input, or cannot be written.
+    """
+    takes = (WebDatasetParams if spec.frame_limit else ShardParams).__optional_keys__
+    opts = resolve_options(
+        ShardOptions, options, overrides, exporter=f"export_{spec.name}", takes=takes
+    )
+    job = start_export(dataset, output, unsplit_as=opts.unsplit_as, overwrite=opts.overwrite)
+    shard = spec.shard_writer(job, opts.progress)
+
+    def write(tmp: Path) -> dict[str, SplitExport]:
+        for folder in spec.folders:
+            (tmp / folder).mkdir()
+        splits = write_shards(
+            tmp,
+            job,
+            overhead=spec.row_overhead,
+            max_bytes=max(1, opts.max_shard_bytes - spec.file_overhead),
+            max_frames=opts.max_shard_frames if spec.frame_limit else None,
+            name=spec.shard_name,
+            write=shard,
+        )
+        for name, text in spec.side_files(job, splits).items():
+            (tmp / name).write_text(text, encoding="utf-8")
+        return splits
+
+    return finish_export(output, job, format=spec.name, overwrite=opts.overwrite, write=write)
 
 
 # ----------------------------------------------------------------------------- reports

@@ -6,6 +6,11 @@ through :func:`labeltools.camera.camera_poses` (the onboard camera's mount), wri
 **metres** whatever the dataset's units, name every image after its frame id, and place
 the images as symbolic links to the dataset's files (or copies). They differ in the text
 files they write and in what a split becomes; each module's docstring says.
+
+A split-wise exporter (Cambridge, 7-Scenes, COLMAP, kapture) is :func:`export_poses` run
+on its :class:`SplitFormat`, whose ``plan`` turns the checked job into a :class:`Layout`:
+where the images go, the format's own files, the README's parts. TUM, which writes whole
+sequences, makes its job itself and shares :func:`write_export`.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import json
 import os
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -32,6 +37,7 @@ from labeltools.exports._common import (
     report_json,
     summary_end,
 )
+from labeltools.exports.options import ExportOptions, PoseKind, PoseParams, resolve_options
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -43,14 +49,18 @@ __all__ = [
     "METRES_PER_UNIT",
     "ImagesMode",
     "Job",
+    "Layout",
     "PoseExportReport",
+    "PoseFormat",
     "PoseKind",
     "PoseSplit",
     "Poses",
+    "SplitFormat",
     "colmap_camera",
     "colmap_camera_fields",
     "describe_where",
     "export_json",
+    "export_poses",
     "extra_split_notes",
     "fmt",
     "frame_names",
@@ -64,7 +74,6 @@ __all__ = [
     "resolve_camera",
     "safe_name",
     "seconds",
-    "start",
     "suffix",
     "world_poses",
     "write_export",
@@ -74,7 +83,6 @@ __all__ = [
 #: Dataset units -> metres.
 METRES_PER_UNIT: dict[str, float] = {"m": 1.0, "mm": 1e-3}
 
-PoseKind = Literal["body", "camera"]
 #: How the images are in the export.
 ImagesMode = Literal["linked", "copied", "none"]
 
@@ -394,7 +402,7 @@ class Job(Export):
 
     @property
     def intrinsics(self) -> Intrinsics:
-        """The camera's intrinsics (:func:`start` checked them when the format needs them).
+        """The camera's intrinsics (:func:`export_poses` checked them when the format needs them).
 
         Raises:
             ConfigError: the camera has none.
@@ -402,31 +410,6 @@ class Job(Export):
         if self.camera is None or self.camera.intrinsics is None:
             raise ConfigError("the onboard camera has no intrinsics; give onboard_camera=FILE")
         return self.camera.intrinsics
-
-
-def start(
-    dataset: Dataset | PathLike,
-    output: PathLike,
-    *,
-    format: str,
-    onboard_camera: OnboardCamera | PathLike | None,
-    intrinsics: bool,
-    mount: bool,
-    unsplit_as: str | None,
-    overwrite: bool,
-) -> Job:
-    """Read ``dataset`` (after a quick check of ``output``), check its camera, splits, images.
-
-    Raises:
-        ConfigError: the camera lacks what ``format`` needs.
-        InputError: frames without a split (and no ``unsplit_as``), missing images.
-        OutputError: ``output`` exists (and not ``overwrite``) or is an input.
-    """
-    ds = load(dataset, output, overwrite=overwrite)
-    camera = resolve_camera(ds, onboard_camera)
-    require_camera(camera, ds, format=format, intrinsics=intrinsics, mount=mount)
-    ds, groups, unsplit = prepare(ds, unsplit_as=unsplit_as)
-    return Job(ds, groups, image_files(ds), unsplit_as, unsplit, camera=camera)
 
 
 # ----------------------------------------------------------------------------- reports
@@ -569,42 +552,144 @@ def export_json(
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
+@dataclass(frozen=True)
+class Layout:
+    """What one pose export writes, planned before anything is written (:func:`write_export`)."""
+
+    images: Mapping[int, str]
+    """Row -> its image's path in the export folder; placed before ``write`` runs."""
+    write: Callable[[Path], dict[str, PoseSplit]]
+    """Writes the format's own files into the (temporary) export folder; the splits."""
+    readme: Callable[[dict[str, PoseSplit]], tuple[str, str]]
+    """The README's layout block and loading section, given the splits written."""
+    extra: Mapping[str, Any] = field(default_factory=dict)
+    """More entries of ``export.json``."""
+    json_conventions: Mapping[str, str] = field(default_factory=dict)
+    """Conventions ``export.json`` lists besides the format's (the README's)."""
+    notes: Sequence[str] = ()
+    """Notes of the report (what loaders of the original format read, ...)."""
+    warnings: Sequence[str] = ()
+    """Warnings of the report (renamed frame ids, ...)."""
+
+
+@dataclass(frozen=True)
+class PoseFormat:
+    """What :func:`write_export` needs of a pose format: its name, title and conventions."""
+
+    name: str
+    """The format in ``export.json`` and the report; its exporter is ``export_<name>``."""
+    title: str
+    """The README's title."""
+    conventions: Mapping[str, str]
+    """What each value of its files means (README and ``export.json``)."""
+
+
+@dataclass(frozen=True)
+class SplitFormat(PoseFormat):
+    """A split-wise pose format: what :func:`export_poses` needs besides the above."""
+
+    intrinsics: bool
+    """Whether it needs the onboard camera's intrinsics (every one needs the mount)."""
+    plan: Callable[[Job], Layout]
+    """The layout of a job (its camera, splits and images checked)."""
+
+
+def export_poses(
+    spec: SplitFormat,
+    dataset: Dataset | PathLike,
+    output: PathLike,
+    options: ExportOptions | None,
+    overrides: Mapping[str, Any],
+) -> tuple[Path, PoseExportReport]:
+    """Write ``dataset`` in the split-wise pose format ``spec``.
+
+    ``options`` and ``overrides`` are what ``export_<spec.name>`` was given (see
+    :class:`~labeltools.exports.ExportOptions`).
+
+    Raises:
+        TypeError: a keyword the exporter does not take.
+        ConfigError: no onboard camera mount (or intrinsics, when ``spec`` needs them).
+        InputError: frames without a split (and no ``unsplit_as``), missing images, a
+            frame without a usable pose.
+        OutputError: ``output`` exists, is an input, or cannot be written.
+    """
+    opts = resolve_options(
+        ExportOptions,
+        options,
+        overrides,
+        exporter=f"export_{spec.name}",
+        takes=PoseParams.__optional_keys__,
+    )
+    # Read the dataset (after a quick check of output), check its camera, splits, images.
+    ds = load(dataset, output, overwrite=opts.overwrite)
+    camera = resolve_camera(ds, opts.onboard_camera)
+    require_camera(camera, ds, format=spec.name, intrinsics=spec.intrinsics, mount=True)
+    ds, groups, unsplit = prepare(ds, unsplit_as=opts.unsplit_as)
+    job = Job(ds, groups, image_files(ds), opts.unsplit_as, unsplit, camera=camera)
+    layout = spec.plan(job)
+    return write_export(job, output, layout, spec=spec, options=opts)
+
+
 def write_export(
     job: Job,
     output: PathLike,
+    layout: Layout,
     *,
-    format: str,
+    spec: PoseFormat,
+    options: ExportOptions,
     pose: PoseKind = "camera",
-    conventions: Mapping[str, str],
-    images: ImagesMode,
-    overwrite: bool,
-    write: Callable[[Path], dict[str, PoseSplit]],
-    readme_of: Callable[[dict[str, PoseSplit]], str],
-    extra: Mapping[str, Any] | None = None,
-) -> dict[str, PoseSplit]:
-    """Write a pose export: ``write(tmp)``, then ``export.json`` and ``readme_of(splits)``.
+    images: ImagesMode | None = None,
+) -> tuple[Path, PoseExportReport]:
+    """Write a pose export: the images, ``layout.write``, then ``export.json`` and the README.
 
     All in a temporary folder that becomes ``output`` when every file is written.
+    ``images`` is how the images are in it (default: linked, or copied with
+    ``options.copy_images``).
 
     Returns:
-        What ``write`` returned: the splits (or sequences) and their files.
+        The output path and the report.
     """
-    with atomic_dir(output, overwrite=overwrite, inputs=job.inputs, kind="export") as tmp:
-        splits = write(tmp)
+    mode = images or images_mode(options.copy_images)
+    with atomic_dir(output, overwrite=options.overwrite, inputs=job.inputs, kind="export") as tmp:
+        place_images(
+            tmp, layout.images, job.images, copy=options.copy_images, progress=options.progress
+        )
+        splits = layout.write(tmp)
         (tmp / "export.json").write_text(
             export_json(
                 job,
                 splits,
-                format=format,
+                format=spec.name,
                 pose=pose,
-                conventions=conventions,
-                images=images,
-                extra=extra,
+                conventions={**spec.conventions, **layout.json_conventions},
+                images=mode,
+                extra=layout.extra,
             ),
             encoding="utf-8",
         )
-        (tmp / "README.md").write_text(readme_of(splits), encoding="utf-8")
-    return splits
+        text, loading = layout.readme(splits)
+        (tmp / "README.md").write_text(
+            readme(
+                job,
+                title=spec.title,
+                layout=text,
+                conventions=list(spec.conventions.items()),
+                splits=splits,
+                loading=loading,
+                pose=pose,
+            ),
+            encoding="utf-8",
+        )
+    return Path(output), report(
+        job,
+        output,
+        splits,
+        format=spec.name,
+        pose=pose,
+        images=mode,
+        notes=layout.notes,
+        warnings=layout.warnings,
+    )
 
 
 def readme(

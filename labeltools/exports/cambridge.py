@@ -26,31 +26,29 @@ loaders (and :func:`labeltools.importers.import_cambridge`) read it::
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from labeltools._typing import PathLike
 from labeltools.exports._poses import (
     Job,
+    Layout,
     PoseExportReport,
     PoseSplit,
+    SplitFormat,
+    export_poses,
     extra_split_notes,
     fmt,
     image_names,
-    images_mode,
-    place_images,
-    readme,
-    report,
-    start,
     world_poses,
-    write_export,
     write_lines,
 )
 
 if TYPE_CHECKING:
-    from labeltools.camera import OnboardCamera
+    from typing import Unpack
+
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions, PoseParams
 
 __all__ = ["CONVENTIONS", "export_cambridge"]
 
@@ -78,51 +76,34 @@ def _listing(split: str) -> str:
 def export_cambridge(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    onboard_camera: OnboardCamera | PathLike | None = None,
-    unsplit_as: str | None = None,
-    copy_images: bool = False,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[PoseParams],
 ) -> tuple[Path, PoseExportReport]:
     """Write ``dataset`` as a Cambridge Landmarks scene folder (see the module doc).
 
-    Args:
-        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
-        output: the export folder (must not exist unless ``overwrite``).
-        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
-            over the card's camera (its mount places the camera on the robot).
-        unsplit_as: the split that frames without a split go to (default: refuse them).
-        copy_images: copy the images instead of linking to the dataset's files.
-        overwrite: replace ``output`` if it is a labeltools export.
-        progress: called with the number of frames written since the last call.
+    Takes ``onboard_camera`` (its mount places the camera on the robot), ``unsplit_as``,
+    ``copy_images``, ``overwrite`` and ``progress``, in ``options`` or as keywords:
+    :class:`~labeltools.exports.ExportOptions` says what each does.
 
     Returns:
         The output path and a :class:`~labeltools.exports.PoseExportReport`.
 
     Raises:
+        TypeError: a keyword it does not take (the message names those it does).
         ConfigError: no onboard camera mount (in the card or ``onboard_camera``).
         InputError: frames without a split (and no ``unsplit_as``), missing images, a
             frame without a usable pose.
         OutputError: ``output`` exists, is an input, or cannot be written.
     """
-    job = start(
-        dataset,
-        output,
-        format="cambridge",
-        onboard_camera=onboard_camera,
-        intrinsics=False,
-        mount=True,
-        unsplit_as=unsplit_as,
-        overwrite=overwrite,
-    )
+    return export_poses(_FORMAT, dataset, output, options, overrides)
+
+
+def _plan(job: Job) -> Layout:
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw = poses.q_cw
     rels, renamed = image_names(job, reserved=_RESERVED)
-    images = images_mode(copy_images)
 
     def write(tmp: Path) -> dict[str, PoseSplit]:
-        place_images(tmp, rels, job.images, copy=copy_images, progress=progress)
         splits: dict[str, PoseSplit] = {}
         for split, rows in job.groups.items():
             lines = list(_HEADER)
@@ -134,30 +115,11 @@ def export_cambridge(
             splits[split] = PoseSplit(frames=len(rows), files=(name,))
         return splits
 
-    splits = write_export(
-        job,
-        output,
-        format="cambridge",
-        conventions=CONVENTIONS,
-        images=images,
-        overwrite=overwrite,
-        write=write,
-        readme_of=lambda s: _readme(job, s),
-    )
-
-    notes = extra_split_notes(splits, _listing, read="train and test")
-    return Path(output), report(
-        job,
-        output,
-        splits,
-        format="cambridge",
-        images=images,
-        notes=notes,
-        warnings=renamed,
-    )
+    notes = extra_split_notes(job.groups, _listing, read="train and test")
+    return Layout(images=rels, write=write, readme=_readme, notes=notes, warnings=renamed)
 
 
-def _readme(job: Job, splits: dict[str, PoseSplit]) -> str:
+def _readme(splits: dict[str, PoseSplit]) -> tuple[str, str]:
     layout = "\n".join(
         [f"{s.files[0]:<22} 3 header lines, then <image> X Y Z W P Q R" for s in splits.values()]
         + ["<sequence>/<frame>.png  the images"]
@@ -173,11 +135,13 @@ frames, report = parse_cambridge("path/to/this/folder")   # back into labeltools
 PoseNet-style loaders read `dataset_train.txt` and `dataset_test.txt` as they read an
 original Cambridge Landmarks scene.
 """
-    return readme(
-        job,
-        title="Cambridge Landmarks export",
-        layout=layout,
-        conventions=list(CONVENTIONS.items()),
-        splits=splits,
-        loading=loading,
-    )
+    return layout, loading
+
+
+_FORMAT = SplitFormat(
+    name="cambridge",
+    title="Cambridge Landmarks export",
+    conventions=CONVENTIONS,
+    intrinsics=False,
+    plan=_plan,
+)

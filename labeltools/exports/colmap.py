@@ -34,31 +34,29 @@ Needs the onboard camera's intrinsics and mount.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from labeltools._typing import PathLike
 from labeltools.exports._poses import (
     Job,
+    Layout,
     PoseExportReport,
     PoseSplit,
+    SplitFormat,
     colmap_camera_fields,
+    export_poses,
     fmt,
     image_names,
-    images_mode,
-    place_images,
-    readme,
-    report,
-    start,
     world_poses,
-    write_export,
     write_lines,
 )
 
 if TYPE_CHECKING:
-    from labeltools.camera import OnboardCamera
+    from typing import Unpack
+
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions, PoseParams
 
 __all__ = ["CONVENTIONS", "export_colmap"]
 
@@ -77,18 +75,14 @@ _CAMERA_ID = 1
 def export_colmap(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    onboard_camera: OnboardCamera | PathLike | None = None,
-    unsplit_as: str | None = None,
-    copy_images: bool = False,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[PoseParams],
 ) -> tuple[Path, PoseExportReport]:
     """Write ``dataset`` as COLMAP text models, one per split, and hloc query lists.
 
     See the module doc for the layout and the conventions.
 
-    Parameters, return value and the other errors are those of
+    Options, return value and the other errors are those of
     :func:`~labeltools.exports.cambridge.export_cambridge`; the camera must have
     intrinsics as well as a mount.
 
@@ -96,24 +90,16 @@ def export_colmap(
         ConfigError: no onboard camera intrinsics or mount, or a distortion model COLMAP
             does not have.
     """
-    job = start(
-        dataset,
-        output,
-        format="colmap",
-        onboard_camera=onboard_camera,
-        intrinsics=True,
-        mount=True,
-        unsplit_as=unsplit_as,
-        overwrite=overwrite,
-    )
+    return export_poses(_FORMAT, dataset, output, options, overrides)
+
+
+def _plan(job: Job) -> Layout:
     camera_line = " ".join(colmap_camera_fields(job.intrinsics))
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw, t_cw = poses.q_cw, poses.t_cw
     rels, renamed = image_names(job)
-    images = images_mode(copy_images)
 
     def write(tmp: Path) -> dict[str, PoseSplit]:
-        place_images(tmp / "images", rels, job.images, copy=copy_images, progress=progress)
         splits: dict[str, PoseSplit] = {}
         for split, rows in job.groups.items():
             model_dir = f"sparse/{split}"
@@ -151,23 +137,16 @@ def export_colmap(
             splits[split] = PoseSplit(frames=len(rows), files=tuple(files))
         return splits
 
-    splits = write_export(
-        job,
-        output,
-        format="colmap",
-        conventions=CONVENTIONS,
-        images=images,
-        overwrite=overwrite,
+    return Layout(
+        images={i: f"images/{rel}" for i, rel in rels.items()},
         write=write,
-        readme_of=lambda s: _readme(job, s),
+        readme=_readme,
         extra={"colmap_camera": camera_line},
-    )
-    return Path(output), report(
-        job, output, splits, format="colmap", images=images, warnings=renamed
+        warnings=renamed,
     )
 
 
-def _readme(job: Job, splits: dict[str, PoseSplit]) -> str:
+def _readme(splits: dict[str, PoseSplit]) -> tuple[str, str]:
     first = next(iter(splits), "train")
     layout = "\n".join(
         [
@@ -191,11 +170,9 @@ With hloc: triangulate the train model from known poses
 matches)`), then localise `queries/test_with_intrinsics.txt` against it and compare with
 `sparse/test`.
 """
-    return readme(
-        job,
-        title="COLMAP export",
-        layout=layout,
-        conventions=list(CONVENTIONS.items()),
-        splits=splits,
-        loading=loading,
-    )
+    return layout, loading
+
+
+_FORMAT = SplitFormat(
+    name="colmap", title="COLMAP export", conventions=CONVENTIONS, intrinsics=True, plan=_plan
+)

@@ -34,24 +34,26 @@ import pyarrow.parquet as pq
 from labeltools._typing import IntArray, PathLike
 from labeltools.errors import DependencyError
 from labeltools.exports._common import (
-    DEFAULT_SHARD_BYTES,
+    Export,
     ExportReport,
     ImageFiles,
+    ShardFormat,
+    ShardWriter,
     SplitExport,
     card_markdown,
-    check_shard_limits,
-    finish_export,
+    export_shards,
     image_files,
     plan_shards,
     prepare,
-    start_export,
-    write_shards,
 )
 
 if TYPE_CHECKING:
+    from typing import Unpack
+
     import datasets
 
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions, ShardParams
 
 __all__ = ["export_hf", "to_hf"]
 
@@ -156,22 +158,14 @@ def _shard_name(split: str, k: int, n: int) -> str:
 def export_hf(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    max_shard_bytes: int = DEFAULT_SHARD_BYTES,
-    unsplit_as: str | None = None,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[ShardParams],
 ) -> tuple[Path, ExportReport]:
     """Write ``dataset`` as a Hugging Face dataset folder (see the module doc).
 
-    Args:
-        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
-        output: the export folder (must not exist unless ``overwrite``).
-        max_shard_bytes: upper bound of one Parquet file, counted as image bytes plus a
-            small per-row allowance (an image larger than this gets a file of its own).
-        unsplit_as: the split that frames without a split go to (default: refuse them).
-        overwrite: replace ``output`` if it is a labeltools export.
-        progress: called with the number of frames written since the last call.
+    Takes ``unsplit_as``, ``overwrite``, ``progress`` and ``max_shard_bytes`` (the bound of
+    one Parquet file), in ``options`` or as keywords: see
+    :class:`~labeltools.exports.ShardOptions`.
 
     Returns:
         The output path and an :class:`~labeltools.exports.ExportReport`.
@@ -180,8 +174,10 @@ def export_hf(
         InputError: frames without a split (and no ``unsplit_as``), missing images.
         OutputError: ``output`` exists, is an input, or cannot be written.
     """
-    check_shard_limits(max_shard_bytes)
-    job = start_export(dataset, output, unsplit_as=unsplit_as, overwrite=overwrite)
+    return export_shards(_FORMAT, dataset, output, options, overrides)
+
+
+def _shard_writer(job: Export, progress: Callable[[int], None] | None) -> ShardWriter:
     ds = job.ds
     meta = _metadata_table(ds)
     schema = _hf_schema(meta.schema, ds)
@@ -198,22 +194,22 @@ def export_hf(
             for batch in _batches(ds, meta, schema, job.images, rows, progress):
                 writer.write_table(batch, row_group_size=len(batch))
 
-    def write(tmp: Path) -> dict[str, SplitExport]:
-        (tmp / "data").mkdir()
-        splits = write_shards(
-            tmp,
-            job,
-            overhead=_ROW_OVERHEAD,
-            max_bytes=max(1, max_shard_bytes - _FILE_OVERHEAD),
-            name=_shard_name,
-            write=shard,
-        )
-        (tmp / "README.md").write_text(
-            _readme(ds, job.groups, splits, unsplit_as=unsplit_as), encoding="utf-8"
-        )
-        return splits
+    return shard
 
-    return finish_export(output, job, format="hf", overwrite=overwrite, write=write)
+
+def _side_files(job: Export, splits: Mapping[str, SplitExport]) -> dict[str, str]:
+    return {"README.md": _readme(job.ds, job.groups, splits, unsplit_as=job.unsplit_as)}
+
+
+_FORMAT = ShardFormat(
+    name="hf",
+    row_overhead=_ROW_OVERHEAD,
+    file_overhead=_FILE_OVERHEAD,
+    shard_name=_shard_name,
+    shard_writer=_shard_writer,
+    side_files=_side_files,
+    folders=("data",),
+)
 
 
 def _yaml_str(s: str) -> str:

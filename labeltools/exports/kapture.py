@@ -32,7 +32,6 @@ Needs the onboard camera's intrinsics and mount.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -40,24 +39,23 @@ from labeltools._typing import PathLike
 from labeltools.errors import InputError
 from labeltools.exports._poses import (
     Job,
+    Layout,
     PoseExportReport,
     PoseSplit,
+    SplitFormat,
     colmap_camera_fields,
+    export_poses,
     fmt,
     image_names,
-    images_mode,
-    place_images,
-    readme,
-    report,
-    start,
     world_poses,
-    write_export,
     write_lines,
 )
 
 if TYPE_CHECKING:
-    from labeltools.camera import OnboardCamera
+    from typing import Unpack
+
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions, PoseParams
 
 __all__ = ["CONVENTIONS", "DEVICE_ID", "FOLDERS", "export_kapture"]
 
@@ -85,18 +83,14 @@ def folder_of(split: str) -> str:
 def export_kapture(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    onboard_camera: OnboardCamera | PathLike | None = None,
-    unsplit_as: str | None = None,
-    copy_images: bool = False,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[PoseParams],
 ) -> tuple[Path, PoseExportReport]:
     """Write ``dataset`` as one kapture per split (``mapping``, ``query``, ...).
 
     See the module doc for the layout and the conventions.
 
-    Parameters, return value and the other errors are those of
+    Options, return value and the other errors are those of
     :func:`~labeltools.exports.cambridge.export_cambridge`; the camera must have
     intrinsics as well as a mount.
 
@@ -104,16 +98,10 @@ def export_kapture(
         ConfigError: no onboard camera intrinsics or mount, or a distortion model kapture
             does not have.
     """
-    job = start(
-        dataset,
-        output,
-        format="kapture",
-        onboard_camera=onboard_camera,
-        intrinsics=True,
-        mount=True,
-        unsplit_as=unsplit_as,
-        overwrite=overwrite,
-    )
+    return export_poses(_FORMAT, dataset, output, options, overrides)
+
+
+def _plan(job: Job) -> Layout:
     folders: dict[str, str] = {}
     for split in job.groups:
         other = next((s for s, f in folders.items() if f == folder_of(split)), None)
@@ -130,16 +118,17 @@ def export_kapture(
     poses = world_poses(job.ds, job.camera, pose="camera")
     q_cw, t_cw = poses.q_cw, poses.t_cw
     rels, renamed = image_names(job)
-    images = images_mode(copy_images)
+    # Each kapture has its own records_data/ folder of images.
+    images = {
+        i: f"{folders[split]}/sensors/records_data/{rels[i]}"
+        for split, rows in job.groups.items()
+        for i in rows.tolist()
+    }
 
     def write(tmp: Path) -> dict[str, PoseSplit]:
         splits: dict[str, PoseSplit] = {}
         for split, rows in job.groups.items():
             base = tmp / folders[split] / "sensors"
-            mine = {i: rels[i] for i in rows.tolist()}
-            place_images(
-                base / "records_data", mine, job.images, copy=copy_images, progress=progress
-            )
             records = [_VERSION, "# timestamp, device_id, image_path"]
             traj = [_VERSION, "# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz"]
             for ts, i in enumerate(rows.tolist()):
@@ -159,23 +148,16 @@ def export_kapture(
             )
         return splits
 
-    splits = write_export(
-        job,
-        output,
-        format="kapture",
-        conventions=CONVENTIONS,
+    return Layout(
         images=images,
-        overwrite=overwrite,
         write=write,
-        readme_of=lambda s: _readme(job, s, folders),
+        readme=lambda splits: _readme(splits, folders),
         extra={"kaptures": folders, "sensor": sensor},
-    )
-    return Path(output), report(
-        job, output, splits, format="kapture", images=images, warnings=renamed
+        warnings=renamed,
     )
 
 
-def _readme(job: Job, splits: dict[str, PoseSplit], folders: dict[str, str]) -> str:
+def _readme(splits: dict[str, PoseSplit], folders: dict[str, str]) -> tuple[str, str]:
     layout = "\n".join(
         [
             *(
@@ -197,11 +179,9 @@ mapping.sensors["onboard"], mapping.trajectories[0, "onboard"]   # world-to-came
 
 kapture-localization pipelines take `mapping/` as the map and `query/` as the queries.
 """
-    return readme(
-        job,
-        title="kapture export",
-        layout=layout,
-        conventions=list(CONVENTIONS.items()),
-        splits=splits,
-        loading=loading,
-    )
+    return layout, loading
+
+
+_FORMAT = SplitFormat(
+    name="kapture", title="kapture export", conventions=CONVENTIONS, intrinsics=True, plan=_plan
+)

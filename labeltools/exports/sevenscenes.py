@@ -27,7 +27,6 @@ The folder written by :func:`export_7scenes` is a scene directory as 7-Scenes lo
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,24 +35,23 @@ import numpy as np
 from labeltools._typing import PathLike
 from labeltools.exports._poses import (
     Job,
+    Layout,
     PoseExportReport,
     PoseSplit,
+    SplitFormat,
+    export_poses,
     extra_split_notes,
     fmt,
-    images_mode,
-    place_images,
-    readme,
-    report,
-    start,
     suffix,
     world_poses,
-    write_export,
     write_lines,
 )
 
 if TYPE_CHECKING:
-    from labeltools.camera import OnboardCamera
+    from typing import Unpack
+
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions, PoseParams
 
 __all__ = ["CONVENTIONS", "export_7scenes", "split_file"]
 
@@ -74,28 +72,18 @@ def split_file(split: str) -> str:
 def export_7scenes(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    onboard_camera: OnboardCamera | PathLike | None = None,
-    unsplit_as: str | None = None,
-    copy_images: bool = False,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[PoseParams],
 ) -> tuple[Path, PoseExportReport]:
     """Write ``dataset`` as a 7-Scenes scene folder (see the module doc).
 
-    Parameters, return value and errors are those of
+    Options, return value and errors are those of
     :func:`~labeltools.exports.cambridge.export_cambridge`.
     """
-    job = start(
-        dataset,
-        output,
-        format="7scenes",
-        onboard_camera=onboard_camera,
-        intrinsics=False,
-        mount=True,
-        unsplit_as=unsplit_as,
-        overwrite=overwrite,
-    )
+    return export_poses(_FORMAT, dataset, output, options, overrides)
+
+
+def _plan(job: Job) -> Layout:
     poses = world_poses(job.ds, job.camera, pose="camera")
     seqs = job.ds.frames["sequence"].astype(str).to_numpy()
     # (seq-XX number, sequence, split, rows) in split order, then first appearance.
@@ -110,16 +98,12 @@ def export_7scenes(
     for num, _, _, members in folders:
         for k, i in enumerate(members):
             rels[i] = f"seq-{num:02d}/frame-{k:06d}.color{suffix(job.images, i)}"
-    images = images_mode(copy_images)
     mapping: dict[str, Any] = {
         f"seq-{num:02d}": {"sequence": seq, "split": split, "frames": len(members)}
         for num, seq, split, members in folders
     }
 
     def write(tmp: Path) -> dict[str, PoseSplit]:
-        place_images(
-            tmp, dict(sorted(rels.items())), job.images, copy=copy_images, progress=progress
-        )
         for i, rel in rels.items():
             m = np.eye(4)
             m[:3, :3] = poses.r_wc[i]
@@ -137,18 +121,6 @@ def export_7scenes(
             )
         return splits
 
-    splits = write_export(
-        job,
-        output,
-        format="7scenes",
-        conventions=CONVENTIONS,
-        images=images,
-        overwrite=overwrite,
-        write=write,
-        readme_of=lambda s: _readme(job, s, mapping),
-        extra={"sequences": mapping},
-    )
-
     warnings = []
     exts = {suffix(job.images, i) for i in rels}
     if exts - {".png"}:
@@ -158,13 +130,17 @@ def export_7scenes(
             f"({', '.join(sorted(e or 'none' for e in exts - {'.png'}))}); readers of the "
             "original 7-Scenes look for frame-XXXXXX.color.png"
         )
-    notes = extra_split_notes(splits, split_file, read="TrainSplit/TestSplit")
-    return Path(output), report(
-        job, output, splits, format="7scenes", images=images, notes=notes, warnings=warnings
+    return Layout(
+        images=dict(sorted(rels.items())),
+        write=write,
+        readme=lambda splits: _readme(splits, mapping),
+        extra={"sequences": mapping},
+        notes=extra_split_notes(job.groups, split_file, read="TrainSplit/TestSplit"),
+        warnings=warnings,
     )
 
 
-def _readme(job: Job, splits: dict[str, PoseSplit], mapping: dict[str, Any]) -> str:
+def _readme(splits: dict[str, PoseSplit], mapping: dict[str, Any]) -> tuple[str, str]:
     layout = "\n".join(
         [f"{split_file(s):<16} sequenceN lines (seq-NN folders)" for s in splits]
         + [
@@ -190,11 +166,9 @@ frames, report = parse_7scenes("path/to/this/folder")   # back into labeltools' 
         + "\n".join(rows)
         + "\n"
     )
-    return readme(
-        job,
-        title="7-Scenes export",
-        layout=layout,
-        conventions=list(CONVENTIONS.items()),
-        splits=splits,
-        loading=loading,
-    )
+    return layout, loading
+
+
+_FORMAT = SplitFormat(
+    name="7scenes", title="7-Scenes export", conventions=CONVENTIONS, intrinsics=False, plan=_plan
+)

@@ -28,24 +28,22 @@ characters; see ``export.json`` for the mapping).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from labeltools._typing import PathLike
-from labeltools.errors import InputError, ParameterError
+from labeltools._typing import IntArray, PathLike
+from labeltools.errors import InputError
 from labeltools.exports._common import ImageFiles, load
 from labeltools.exports._poses import (
     Job,
+    Layout,
     PoseExportReport,
-    PoseKind,
+    PoseFormat,
     PoseSplit,
     describe_where,
     fmt,
-    readme,
-    report,
     require_camera,
     resolve_camera,
     safe_name,
@@ -54,10 +52,13 @@ from labeltools.exports._poses import (
     write_export,
     write_lines,
 )
+from labeltools.exports.options import TumOptions, TumParams, resolve_options
 
 if TYPE_CHECKING:
-    from labeltools.camera import OnboardCamera
+    from typing import Unpack
+
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions
 
 __all__ = ["CONVENTIONS", "export_tum"]
 
@@ -90,38 +91,34 @@ def _file_names(seqs: list[str]) -> dict[str, str]:
 def export_tum(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    pose: PoseKind = "body",
-    onboard_camera: OnboardCamera | PathLike | None = None,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[TumParams],
 ) -> tuple[Path, PoseExportReport]:
     """Write every sequence of ``dataset`` as a TUM trajectory file (see the module doc).
 
-    Args:
-        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
-        output: the export folder (must not exist unless ``overwrite``).
-        pose: ``"body"`` (robot poses) or ``"camera"`` (onboard camera poses; needs the
-            mount).
-        onboard_camera: an :class:`~labeltools.camera.OnboardCamera` or a camera file, put
-            over the card's camera (only used with ``pose="camera"``).
-        overwrite: replace ``output`` if it is a labeltools export.
-        progress: called with the number of frames written since the last call.
+    Takes ``pose`` (``"body"``, robot poses, or ``"camera"``, onboard camera poses: needs
+    the mount), ``onboard_camera`` (only used with ``pose="camera"``), ``overwrite`` and
+    ``progress``, in ``options`` or as keywords: see
+    :class:`~labeltools.exports.TumOptions`. It writes whole sequences, so it has no
+    ``unsplit_as``, and no images, so no ``copy_images``.
 
     Returns:
         The output path and a :class:`~labeltools.exports.PoseExportReport` with one
         entry per sequence in ``splits``.
 
     Raises:
+        TypeError: a keyword it does not take (the message names those it does).
         ParameterError: ``pose`` is not ``"body"`` or ``"camera"``.
         ConfigError: ``pose="camera"`` and no onboard camera mount.
         InputError: frames without a timestamp or without a usable pose.
         OutputError: ``output`` exists, is an input, or cannot be written.
     """
-    if pose not in ("body", "camera"):
-        raise ParameterError(f"pose must be 'body' or 'camera', got {pose!r}")
-    ds = load(dataset, output, overwrite=overwrite)
-    camera = resolve_camera(ds, onboard_camera) if pose == "camera" else None
+    opts = resolve_options(
+        TumOptions, options, overrides, exporter="export_tum", takes=TumParams.__optional_keys__
+    )
+    pose = opts.pose
+    ds = load(dataset, output, overwrite=opts.overwrite)
+    camera = resolve_camera(ds, opts.onboard_camera) if pose == "camera" else None
     if pose == "camera":
         require_camera(
             camera,
@@ -145,19 +142,19 @@ def export_tum(
     q_wc = poses.q_wc
     t_ns = stamps.to_numpy(np.int64)
     seqs = frames["sequence"].astype(str).to_numpy()
-    order = list(dict.fromkeys(seqs.tolist()))
-    files = _file_names(order)
-    no_images = ImageFiles(paths=[], sizes=np.zeros(0, dtype=np.int64))
-    job = Job(ds, {}, no_images, None, 0, camera=camera)
-    repeated: list[str] = []
+    files = _file_names(list(dict.fromkeys(seqs.tolist())))
+    # Each sequence's rows in time order (stable: equal times keep their frame order).
+    rows_of: dict[str, IntArray] = {}
+    for seq in files:
+        rows = np.flatnonzero(seqs == seq)
+        rows_of[seq] = rows[np.argsort(t_ns[rows], kind="stable")]
+    repeated = [
+        s for s, rows in rows_of.items() if len(rows) > 1 and (np.diff(t_ns[rows]) == 0).any()
+    ]
 
     def write(tmp: Path) -> dict[str, PoseSplit]:
         splits: dict[str, PoseSplit] = {}
-        for seq in order:
-            rows = np.flatnonzero(seqs == seq)
-            rows = rows[np.argsort(t_ns[rows], kind="stable")]
-            if len(rows) > 1 and (np.diff(t_ns[rows]) == 0).any():
-                repeated.append(seq)
+        for seq, rows in rows_of.items():
             lines = [_HEADER]
             for i in rows.tolist():
                 x, y, z = poses.centre[i]
@@ -166,28 +163,9 @@ def export_tum(
                 lines.append(" ".join([seconds(int(t_ns[i])), *(fmt(v) for v in values)]))
             write_lines(tmp / files[seq], lines)
             splits[seq] = PoseSplit(frames=len(rows), files=(files[seq],))
-            if progress is not None:
-                progress(len(rows))
+            if opts.progress is not None:
+                opts.progress(len(rows))
         return splits
-
-    conventions = {
-        **CONVENTIONS,
-        "pose": "robot body to world"
-        if pose == "body"
-        else "onboard camera (OpenCV optical frame: x right, y down, z forward) to world",
-    }
-    splits = write_export(
-        job,
-        output,
-        format="tum",
-        pose=pose,
-        conventions=conventions,
-        images="none",
-        overwrite=overwrite,
-        write=write,
-        readme_of=lambda s: _readme(job, s, pose),
-        extra={"files": {files[s]: s for s in order}},
-    )
 
     warnings = []
     if repeated:
@@ -195,12 +173,24 @@ def export_tum(
             f"sequence(s) {', '.join(repeated[:3])} have frames with the same timestamp; "
             "TUM readers expect increasing times"
         )
-    return Path(output), report(
-        job, output, splits, format="tum", pose=pose, images="none", warnings=warnings
+    layout = Layout(
+        images={},
+        write=write,
+        readme=_readme,
+        extra={"files": {name: s for s, name in files.items()}},
+        json_conventions={
+            "pose": "robot body to world"
+            if pose == "body"
+            else "onboard camera (OpenCV optical frame: x right, y down, z forward) to world"
+        },
+        warnings=warnings,
     )
+    no_images = ImageFiles(paths=[], sizes=np.zeros(0, dtype=np.int64))
+    job = Job(ds, {}, no_images, None, 0, camera=camera)
+    return write_export(job, output, layout, spec=_FORMAT, options=opts, pose=pose, images="none")
 
 
-def _readme(job: Job, splits: dict[str, PoseSplit], pose: PoseKind) -> str:
+def _readme(splits: dict[str, PoseSplit]) -> tuple[str, str]:
     listed = [f"{s.files[0]:<20} sequence {name}" for name, s in list(splits.items())[:6]]
     layout = "\n".join([*listed, "export.json          file -> sequence, units, pose kind"])
     loading = """
@@ -213,12 +203,7 @@ traj.positions_xyz, traj.orientations_quat_wxyz, traj.timestamps
 
 or `evo_ape tum run1.txt estimate.txt -a` on the command line.
 """
-    return readme(
-        job,
-        title="TUM trajectories",
-        layout=layout,
-        conventions=list(CONVENTIONS.items()),
-        splits=splits,
-        loading=loading,
-        pose=pose,
-    )
+    return layout, loading
+
+
+_FORMAT = PoseFormat(name="tum", title="TUM trajectories", conventions=CONVENTIONS)

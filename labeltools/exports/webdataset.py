@@ -33,19 +33,21 @@ import numpy as np
 from labeltools._typing import IntArray, PathLike
 from labeltools._version import __version__
 from labeltools.exports._common import (
-    DEFAULT_SHARD_BYTES,
+    Export,
     ExportReport,
     ImageFiles,
+    ShardFormat,
+    ShardWriter,
     SplitExport,
     card_markdown,
-    check_shard_limits,
-    finish_export,
-    start_export,
-    write_shards,
+    export_shards,
 )
 
 if TYPE_CHECKING:
+    from typing import Unpack
+
     from labeltools.dataset import Dataset
+    from labeltools.exports.options import ExportOptions, WebDatasetParams
 
 __all__ = ["export_webdataset", "sample_json"]
 
@@ -135,56 +137,43 @@ def _brace(name: str, n: int) -> str:
 def export_webdataset(
     dataset: Dataset | PathLike,
     output: PathLike,
-    *,
-    max_shard_bytes: int = DEFAULT_SHARD_BYTES,
-    max_shard_frames: int | None = None,
-    unsplit_as: str | None = None,
-    overwrite: bool = False,
-    progress: Callable[[int], None] | None = None,
+    options: ExportOptions | None = None,
+    **overrides: Unpack[WebDatasetParams],
 ) -> tuple[Path, ExportReport]:
     """Write ``dataset`` as WebDataset tar shards, one shard set per split (see module doc).
 
-    Args:
-        dataset: a :class:`~labeltools.Dataset` or the path of a dataset directory.
-        output: the export folder (must not exist unless ``overwrite``).
-        max_shard_bytes: upper bound of one tar file (images plus about 2 kB a sample; an
-            image larger than this gets a shard of its own).
-        max_shard_frames: at most this many samples per shard (default: no limit).
-        unsplit_as: the split that frames without a split go to (default: refuse them).
-        overwrite: replace ``output`` if it is a labeltools export.
-        progress: called with the number of frames written since the last call.
-
-    Raises:
-        InputError: frames without a split (and no ``unsplit_as``), missing images.
-        OutputError: ``output`` exists, is an input, or cannot be written.
+    Takes ``unsplit_as``, ``overwrite``, ``progress``, ``max_shard_bytes`` (the bound of one
+    tar file: images plus about 2 kB a sample) and ``max_shard_frames``, in ``options`` or
+    as keywords: see :class:`~labeltools.exports.ShardOptions`. Return value and errors
+    are those of :func:`~labeltools.exports.export_hf`.
     """
-    check_shard_limits(max_shard_bytes, max_shard_frames)
-    job = start_export(dataset, output, unsplit_as=unsplit_as, overwrite=overwrite)
-    ds = job.ds
+    return export_shards(_FORMAT, dataset, output, options, overrides)
 
+
+def _shard_writer(job: Export, progress: Callable[[int], None] | None) -> ShardWriter:
     def shard(path: Path, rows: IntArray, start: int, total: int) -> None:
         width = max(8, len(str(total - 1)))
-        _write_shard(path, ds, job.images, rows, start, width, progress)
+        _write_shard(path, job.ds, job.images, rows, start, width, progress)
 
-    def write(tmp: Path) -> dict[str, SplitExport]:
-        splits = write_shards(
-            tmp,
-            job,
-            overhead=_SAMPLE_OVERHEAD,
-            max_bytes=max(1, max_shard_bytes - _FILE_OVERHEAD),
-            max_frames=max_shard_frames,
-            name=lambda split, k, n: f"{split}-{k:06d}.tar",
-            write=shard,
-        )
-        (tmp / "export.json").write_text(
-            json.dumps(_export_json(ds, splits), indent=2) + "\n", encoding="utf-8"
-        )
-        (tmp / "README.md").write_text(
-            _readme(ds, job.groups, splits, unsplit_as), encoding="utf-8"
-        )
-        return splits
+    return shard
 
-    return finish_export(output, job, format="webdataset", overwrite=overwrite, write=write)
+
+def _side_files(job: Export, splits: Mapping[str, SplitExport]) -> dict[str, str]:
+    return {
+        "export.json": json.dumps(_export_json(job.ds, splits), indent=2) + "\n",
+        "README.md": _readme(job.ds, job.groups, splits, job.unsplit_as),
+    }
+
+
+_FORMAT = ShardFormat(
+    name="webdataset",
+    row_overhead=_SAMPLE_OVERHEAD,
+    file_overhead=_FILE_OVERHEAD,
+    shard_name=lambda split, k, n: f"{split}-{k:06d}.tar",
+    shard_writer=_shard_writer,
+    side_files=_side_files,
+    frame_limit=True,
+)
 
 
 def _export_json(ds: Dataset, splits: Mapping[str, SplitExport]) -> dict[str, Any]:
