@@ -13,7 +13,15 @@ from typing import Any, TypeVar
 
 import click
 
-from labeltools.batch import LAYOUTS
+from labeltools.batch import LAYOUTS, BatchOptions
+from labeltools.cli._common import (
+    field_option,
+    input_file_option,
+    progress_mode,
+    report_done,
+    stack_options,
+)
+from labeltools.cli._progress import Progress
 
 __all__ = [
     "EXIT_SOME_FAILED",
@@ -25,6 +33,8 @@ __all__ = [
     "parallel_from",
     "parallel_options",
     "recordings_of",
+    "refuse_batch_flags",
+    "run_batch",
     "select_shard",
     "session_options",
     "shard_of",
@@ -87,11 +97,10 @@ def _batch_options(f: F, *, layout: bool) -> F:
             help="Reuse the recordings an interrupted or failed run to the same output "
             "finished (checked by hash against their inputs and parameters); redo the rest.",
         ),
-        click.option(
+        field_option(
+            BatchOptions,
             "--layout",
             type=click.Choice(LAYOUTS),
-            default="single",
-            show_default=True,
             help="single: one frames.parquet; parts: frames/part-<sequence>.parquet, one "
             "file per recording.",
         ),
@@ -105,9 +114,19 @@ def _batch_options(f: F, *, layout: bool) -> F:
     ]
     if not layout:
         del options[4]  # --layout
-    for option in reversed(options):
-        f = option(f)
-    return f
+    return stack_options(*options)(f)
+
+
+def refuse_batch_flags(params: dict[str, Any], reason: str) -> None:
+    """Take the flags of :func:`batch_options` out of ``params`` for a run of one recording.
+
+    Each one given (not its default) is refused as ``--FLAG reason``; ``--layout`` is
+    taken out unchecked.
+    """
+    for flag in ("workers", "cluster", "keep_going", "resume", "shard"):
+        if params.pop(flag, None) not in (None, False, 1):
+            raise click.UsageError(f"--{flag.replace('_', '-')} {reason}")
+    params.pop("layout", None)
 
 
 def parallel_from(params: dict[str, Any]) -> Any:
@@ -124,8 +143,6 @@ def parallel_from(params: dict[str, Any]) -> Any:
 
 def batch_from(params: dict[str, Any]) -> Any:
     """The :class:`~labeltools.batch.BatchOptions` of the flags, taken out of ``params``."""
-    from labeltools.batch import BatchOptions
-
     return BatchOptions(
         parallel=parallel_from(params),
         keep_going=params.pop("keep_going", False),
@@ -142,9 +159,8 @@ def shard_of(params: dict[str, Any]) -> Any:
     return parse_shard(text) if text else None
 
 
-manifest_option = click.option(
+manifest_option = input_file_option(
     "--manifest",
-    type=click.Path(exists=True, dir_okay=False),
     help="CSV or TOML file listing the recordings, one row each (path, sequence and the "
     "per-recording settings: see docs/scale.md), instead of or beside the arguments.",
 )
@@ -207,9 +223,6 @@ def batch_progress(
     Units (images, frames) with rate and ETA, and ``3/8 recordings`` done; the same
     rules and modes as every labeltools progress line.
     """
-    from labeltools.cli._common import progress_mode
-    from labeltools.cli._progress import Progress
-
     bar = Progress(length, label, progress_mode(), items=recordings, item_word=word)
     try:
         yield bar.update, lambda name: bar.item_done()
@@ -217,6 +230,28 @@ def batch_progress(
         bar.abort()
         raise
     bar.close()
+
+
+def run_batch(
+    step: Callable[..., Any],
+    label: str,
+    recordings: int,
+    *,
+    length: int | None = None,
+    word: str = "recordings",
+    wrote: object | None = None,
+) -> None:
+    """Run a library step over ``recordings`` and end the command as every batch run does.
+
+    ``step`` is the step with its arguments bound but ``progress`` and ``recording_done``,
+    which drive one progress line (see :func:`batch_progress`). Then its report is shown
+    (see :func:`~labeltools.cli._common.report_done`; ``wrote`` the output path), and the
+    command exits with :data:`EXIT_SOME_FAILED` when failed recordings were left out.
+    """
+    with batch_progress(length, label, recordings, word=word) as (update, done):
+        report = step(progress=update, recording_done=done)
+    report_done(report, wrote=wrote)
+    exit_if_some_failed(report.failed)
 
 
 def exit_if_some_failed(failed: Sequence[Any]) -> None:

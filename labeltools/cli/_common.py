@@ -7,7 +7,7 @@ import logging
 import math
 import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
@@ -73,17 +73,83 @@ def milliseconds(min: float | None = -MS_LIMIT, *, min_open: bool = False) -> Fi
     return Finite(min=min, max=MS_LIMIT, min_open=min_open)
 
 
-def output_option(
-    help: str = "Output path (must not exist unless --overwrite).",
+def stack_options(*options: Callable[[F], F]) -> Callable[[F], F]:
+    """One decorator applying ``options`` as if they were written one above the other, in
+    this order (the order ``--help`` lists them in)."""
+
+    def apply(f: F) -> F:
+        for option in reversed(options):
+            f = option(f)
+        return f
+
+    return apply
+
+
+def field_option(
+    defaults: object,
+    *decls: str,
+    field: str | None = None,
+    convert: Callable[[Any], Any] | None = None,
+    show_default: bool = True,
+    **attrs: Any,
 ) -> Callable[[F], F]:
+    """``click.option(*decls, **attrs)`` whose default is a field of a library options object.
+
+    The CLI takes its defaults from the library (one place to change them): the default is
+    the attribute of ``defaults`` (an options object, or its dataclass for the fields'
+    plain defaults) named as the option's parameter, or ``field`` where the two differ.
+    ``convert`` turns that value into what the option takes (nanoseconds into
+    milliseconds, a pair into ``WxH``). The default is shown in the help unless
+    ``show_default`` is false (the help then says it in its own words, or not at all).
+    """
+    name = field or click.Option(list(decls)).name
+    assert name is not None
+    value = getattr(defaults, name)
+    return click.option(
+        *decls,
+        default=value if convert is None else convert(value),
+        show_default=show_default,
+        **attrs,
+    )
+
+
+def choice_option(*decls: str, choices: Sequence[str], default: str, help: str) -> Callable[[F], F]:
+    """An option taking one of ``choices``, ``default`` when not given (shown in the help)."""
+    return click.option(
+        *decls, type=click.Choice(choices), default=default, show_default=True, help=help
+    )
+
+
+def input_file_option(*decls: str, help: str) -> Callable[[F], F]:
+    """An option naming a file the command reads: it must exist and be no folder."""
+    return click.option(*decls, type=click.Path(exists=True, dir_okay=False), help=help)
+
+
+#: The help of ``-o/--output`` unless a command says more.
+OUTPUT_HELP = "Output path (must not exist unless --overwrite)."
+
+
+def output_option(help: str = OUTPUT_HELP) -> Callable[[F], F]:
+    """``-o/--output``, required, with ``help``."""
     return click.option(
         "-o", "--output", "output", required=True, type=click.Path(dir_okay=True), help=help
     )
 
 
-onboard_camera_option = click.option(
+def overwrite_option(f: F) -> F:
+    """``--overwrite``: replace an output that exists."""
+    return click.option(
+        "--overwrite", is_flag=True, help="Replace the output if it exists (atomically)."
+    )(f)
+
+
+def output_options(help: str = OUTPUT_HELP) -> Callable[[F], F]:
+    """``-o/--output`` (with ``help``) and ``--overwrite``, in this order."""
+    return stack_options(output_option(help), overwrite_option)
+
+
+onboard_camera_option = input_file_option(
     "--onboard-camera",
-    type=click.Path(exists=True, dir_okay=False),
     help="OpenCV camera file of the onboard camera (camera_matrix, distortion_coefficients, "
     "image_width, image_height; optional mount_translation_m, mount_rotation): goes into the "
     "card, for the exports (docs/formats.md).",
@@ -131,28 +197,14 @@ materialize_option = click.option(
 #: The help of ``-o/--output`` on the commands that write a dataset.
 DATASET_OUTPUT_HELP = "Output dataset directory (must not exist unless --overwrite)."
 
-
-def derived_dataset_options(f: F) -> F:
-    """``-o/--output``, ``--overwrite``, ``--materialize``, ``--image-root``, in this order.
-
-    The output options of a step that writes a new dataset from one it reads (``thin``,
-    ``split``, ``split-rooms``).
-    """
-    options = (
-        output_option(DATASET_OUTPUT_HELP),
-        overwrite_option,
-        materialize_option,
-        image_root_option(READ_ROOT_HELP),
-    )
-    for option in reversed(options):
-        f = option(f)
-    return f
-
-
-def overwrite_option(f: F) -> F:
-    return click.option(
-        "--overwrite", is_flag=True, help="Replace the output if it exists (atomically)."
-    )(f)
+#: ``-o/--output``, ``--overwrite``, ``--materialize``, ``--image-root``, in this order: the
+#: output options of a step that writes a new dataset from one it reads (``thin``,
+#: ``split``, ``split-rooms``).
+derived_dataset_options = stack_options(
+    output_options(DATASET_OUTPUT_HELP),
+    materialize_option,
+    image_root_option(READ_ROOT_HELP),
+)
 
 
 def verbosity() -> int:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
+from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -21,23 +22,23 @@ from labeltools.bags.images import (
 from labeltools.cli._batch import (
     batch_from,
     batch_options,
-    batch_progress,
-    exit_if_some_failed,
     manifest_option,
     recordings_of,
+    run_batch,
     select_shard,
     shard_of,
 )
 from labeltools.cli._common import (
     MS_LIMIT,
+    F,
     Finite,
+    choice_option,
+    field_option,
     finite,
     milliseconds,
     onboard_camera_option,
     options_of,
-    output_option,
-    overwrite_option,
-    report_done,
+    output_options,
     show_progress,
 )
 from labeltools.sync.options import MATCH_MODES, MatchOptions
@@ -319,6 +320,16 @@ class _MillisecondsOrInf(Finite):
         return super().convert(value, param, ctx)
 
 
+def _ms_option(
+    flag: str, *, type: Finite, to_ns: Callable[..., int | None], help: str
+) -> Callable[[F], F]:
+    """``--max-X-ms``: MatchOptions' ``max_X_ns`` in milliseconds, converted by ``to_ns``."""
+    field = flag.removeprefix("--").removesuffix("-ms").replace("-", "_") + "_ns"
+    return field_option(
+        _MATCH, flag, field, type=type, convert=_ns_to_ms, callback=to_ns, help=help
+    )
+
+
 #: Largest --age-penalty: ROS uses 0.1; far beyond 1e6 the pairing no longer changes, and
 #: near 1e300 its arithmetic overflows.
 MAX_AGE_PENALTY = 1e6
@@ -337,48 +348,41 @@ MAX_AGE_PENALTY = 1e6
     "(required unless every --manifest row gives pose_topic).",
 )
 @manifest_option
-@click.option(
+@field_option(
+    _MATCH,
     "--mode",
     type=click.Choice(MATCH_MODES),
-    default=_MATCH.mode,
-    show_default=True,
     help="approx: ApproximateTime pairs; interpolate: the pose at each image stamp.",
 )
-@click.option(
+@field_option(
+    _MATCH,
     "--age-penalty",
     type=finite(min=0, max=MAX_AGE_PENALTY),
-    default=_MATCH.age_penalty,
-    show_default=True,
     help="ApproximateTime age penalty.",
 )
-@click.option(
+@_ms_option(
     "--max-interval-ms",
-    "max_interval_ns",
     type=_MillisecondsOrInf(min=0, max=MS_LIMIT),
-    default=_ns_to_ms(_MATCH.max_interval_ns),
-    callback=_interval_ns,
-    show_default=True,
+    to_ns=_interval_ns,
     help="approx: largest image-pose stamp difference of a pair ('inf' for no limit).",
 )
-@click.option(
+@field_option(
+    _MATCH,
     "--queue-size",
     type=click.IntRange(min=1),
-    default=_MATCH.queue_size,
+    show_default=False,
     help="ApproximateTime queue size.",
 )
-@click.option(
+@field_option(
+    _MATCH,
     "--flush",
     is_flag=True,
-    default=_MATCH.flush,
     help="approx: also emit the sets a final flush gives.",
 )
-@click.option(
+@_ms_option(
     "--max-gap-ms",
-    "max_gap_ns",
     type=milliseconds(min=0, min_open=True),
-    default=_ns_to_ms(_MATCH.max_gap_ns),
-    callback=_gap_ns,
-    show_default=True,
+    to_ns=_gap_ns,
     help="interpolate: only between poses closer than this.",
 )
 @click.option(
@@ -388,11 +392,10 @@ MAX_AGE_PENALTY = 1e6
     help="Pose of frame SOURCE in frame TARGET (e.g. map,base_link), composed through the "
     "/tf and /tf_static tree (PARENT:CHILD, one edge, also works).",
 )
-@click.option(
+@choice_option(
     "--image-format",
-    type=click.Choice(IMAGE_FORMATS),
+    choices=IMAGE_FORMATS,
     default=DEFAULT_IMAGE_FORMAT,
-    show_default=True,
     help="keep: CompressedImage bytes as they are, raw images as PNG; jpg/png: re-encode "
     "when the source is not already that format.",
 )
@@ -438,8 +441,7 @@ MAX_AGE_PENALTY = 1e6
 @onboard_camera_option
 @_msg_option
 @batch_options
-@output_option("Dataset directory to create (must not exist unless --overwrite).")
-@overwrite_option
+@output_options("Dataset directory to create (must not exist unless --overwrite).")
 def bag_extract(
     *,
     bags: tuple[str, ...],
@@ -499,23 +501,20 @@ def bag_extract(
             topic = str(getattr(item, "image_topic", None) or image_topic)
             with open_bag(getattr(item, "paths", item), typedefs=defs) as bag:
                 total += bag.topic(topic, role="image topic").count
-    with batch_progress(total, "extracting images", len(items)) as (update, done):
-        report = extract(
-            items,
-            output,
-            image_topic=image_topic or "",
-            pose_topic=pose_topic or "",
-            match=match,
-            typedefs=defs,
-            camera=camera,
-            overwrite=overwrite,
-            progress=update,
-            batch=batch,
-            recording_done=done,
-            **params,
-        )
-    report_done(report)
-    exit_if_some_failed(report.failed)
+    step = partial(
+        extract,
+        items,
+        output,
+        image_topic=image_topic or "",
+        pose_topic=pose_topic or "",
+        match=match,
+        typedefs=defs,
+        camera=camera,
+        overwrite=overwrite,
+        batch=batch,
+        **params,
+    )
+    run_batch(step, "extracting images", len(items), length=total)
 
 
 def _need_topics(items: Sequence[Any], *, image_topic: str | None, pose_topic: str | None) -> None:

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from labeltools.cli._common import (
@@ -51,18 +53,7 @@ from labeltools.cli._common import (
 )
 @click.option("--force", is_flag=True, help="Write the file even when the coverage is too low.")
 @overwrite_option
-def calibrate(
-    *,
-    source: str,
-    board: str,
-    output: str,
-    max_views: int,
-    fix_k3: bool,
-    min_coverage: float,
-    max_rms: float,
-    force: bool,
-    overwrite: bool,
-) -> None:
+def calibrate(*, source: str, board: str, output: str, **params: Any) -> None:
     """Calibrate a camera from IMAGES_OR_VIDEO (a folder of photos or a video of a board).
 
     Finds the board's corners in every image (up to 300 evenly spaced frames of a
@@ -86,16 +77,5 @@ def calibrate(
     quiet_ffmpeg()
     total = frame_count_hint(source) if Path(source).exists() else None
     with progress(total, "calibrating") as update:
-        path, report = run(
-            source,
-            board,
-            output,
-            max_views=max_views,
-            fix_k3=fix_k3,
-            min_coverage=min_coverage,
-            max_rms=max_rms,
-            force=force,
-            overwrite=overwrite,
-            progress=update,
-        )
+        path, report = run(source, board, output, progress=update, **params)
     report_done(report, wrote=path)

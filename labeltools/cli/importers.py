@@ -10,10 +10,10 @@ import click
 
 from labeltools.cli._batch import parallel_from, parallel_options
 from labeltools.cli._common import (
+    field_option,
     finite,
     image_root_option,
-    output_option,
-    overwrite_option,
+    output_options,
     progress,
     report_done,
 )
@@ -59,8 +59,7 @@ def import_group() -> None:
 
 @import_group.command(name="cold")
 @click.argument("seqdirs", nargs=-1, required=True, type=_INPUT_DIR)
-@output_option()
-@overwrite_option
+@output_options()
 @click.option(
     "--lab",
     help="Lab name (freiburg, ljubljana, saarbruecken, ...); default: from the path, where a "
@@ -70,11 +69,10 @@ def import_group() -> None:
     "--part",
     help="Part A or B; default: from the path (.../partA/seq/), else null.",
 )
-@click.option(
+@field_option(
+    ColdOptions,
     "--camera",
     type=click.Choice(["std", "omni"]),
-    default=ColdOptions.camera,
-    show_default=True,
     help="Which camera's images the listing is matched against (std_cam/ or omni_cam/).",
 )
 @click.option(
@@ -122,19 +120,17 @@ def cold(
 
 @import_group.command(name="cambridge")
 @click.argument("scenedir", type=_INPUT_DIR)
-@output_option()
-@overwrite_option
+@output_options()
 @click.option("--check-images", is_flag=True, help="Verify that every listed image exists.")
 @click.option(
     "--keep-absurd",
     is_flag=True,
     help="Keep frames with absurd positions (flagged position_absurd) instead of excluding them.",
 )
-@click.option(
+@field_option(
+    CambridgeOptions,
     "--max-abs-position",
     type=finite(min=0, min_open=True),
-    default=CambridgeOptions.max_abs_position,
-    show_default=True,
     help="Metres (> 0); a camera centre with a larger |coordinate| is absurd.",
 )
 @click.option("--skip-bad-lines", is_flag=True, help=_SKIP_HELP)
@@ -157,8 +153,7 @@ def cambridge(scenedir: str, output: str, **options: Any) -> None:
 
 @import_group.command(name="7scenes")
 @click.argument("scenedir", type=_INPUT_DIR)
-@output_option()
-@overwrite_option
+@output_options()
 @click.option("--require-images", is_flag=True, help="Fail if a pose has no .color.png next to it.")
 @click.option("--skip-bad-lines", is_flag=True, help=_SKIP_HELP)
 @click.option("--name", help="Dataset name for the card (default: from the scene).")

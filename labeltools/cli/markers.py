@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import click
 
-from labeltools.cli._common import finite, output_option, overwrite_option, report_done
+from labeltools.cli._common import (
+    choice_option,
+    finite,
+    output_option,
+    overwrite_option,
+    report_done,
+)
 
 
 @click.command("markers")
@@ -18,13 +24,7 @@ from labeltools.cli._common import finite, output_option, overwrite_option, repo
     "(board.pdf and board.svg, exact size).",
 )
 @output_option("Folder for the sheets (must not exist unless --overwrite).")
-@click.option(
-    "--page",
-    type=click.Choice(["a4", "letter"]),
-    default="a4",
-    show_default=True,
-    help="Paper size (portrait).",
-)
+@choice_option("--page", choices=["a4", "letter"], default="a4", help="Paper size (portrait).")
 @click.option(
     "--quiet-zone",
     type=finite(0, 10),
@@ -99,12 +99,8 @@ def arena_group() -> None:
     show_default=True,
     help="ArUco dictionary of the markers (any cv2.aruco DICT_* name).",
 )
-@click.option(
-    "--units",
-    type=click.Choice(["mm", "m"]),
-    default="mm",
-    show_default=True,
-    help="Units of the lengths in the file.",
+@choice_option(
+    "--units", choices=["mm", "m"], default="mm", help="Units of the lengths in the file."
 )
 @overwrite_option
 def arena_init(*, output: str, dictionary: str, units: str, overwrite: bool) -> None:

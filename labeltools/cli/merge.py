@@ -6,8 +6,8 @@ import click
 
 from labeltools.cli._common import (
     DATASET_OUTPUT_HELP,
-    output_option,
-    overwrite_option,
+    choice_option,
+    output_options,
     progress,
     report_done,
 )
@@ -15,13 +15,11 @@ from labeltools.cli._common import (
 
 @click.command(name="merge")
 @click.argument("datasets", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
-@output_option(DATASET_OUTPUT_HELP)
-@overwrite_option
-@click.option(
+@output_options(DATASET_OUTPUT_HELP)
+@choice_option(
     "--layout",
-    type=click.Choice(["parts", "single"]),
+    choices=["parts", "single"],
     default="parts",
-    show_default=True,
     help="parts: one frames/part-<sequence>.parquet per sequence; single: one frames.parquet.",
 )
 def merge(*, datasets: tuple[str, ...], output: str, overwrite: bool, layout: str) -> None:

@@ -3,19 +3,12 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import click
 
-from labeltools.cli._common import finite, overwrite_option, progress, report_done
+from labeltools.cli._common import field_option, finite, overwrite_option, progress, report_done
 from labeltools.rig.plan import PlanOptions
-
-_DEFAULTS: dict[str, Any] = {
-    f.name: f.default
-    for f in dataclasses.fields(PlanOptions)
-    if f.default is not dataclasses.MISSING
-}
 
 
 class _Pair(click.ParamType[tuple[int, int], Any]):
@@ -73,38 +66,32 @@ def _pair_text(v: tuple[int, int]) -> str:
     default=None,
     help="Horizontal field of view, degrees (instead of --focal).",
 )
-@click.option(
+@field_option(
+    PlanOptions,
     "--azimuth",
     "azimuth_deg",
     type=finite(-360, 360),
-    default=_DEFAULTS["azimuth_deg"],
-    show_default=True,
     help="Direction the camera looks in, degrees from world +x (90: from the y = min side).",
 )
-@click.option(
-    "--fps", type=finite(0, 240, min_open=True), default=_DEFAULTS["fps"], show_default=True
-)
-@click.option(
+@field_option(PlanOptions, "--fps", type=finite(0, 240, min_open=True))
+@field_option(
+    PlanOptions,
     "--seconds",
     type=finite(0, 600, min_open=True),
-    default=_DEFAULTS["seconds"],
-    show_default=True,
     help="Length of the simulated video (the robot sweeps the arena once).",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=_DEFAULTS["seed"], show_default=True)
-@click.option(
+@field_option(PlanOptions, "--seed", type=click.IntRange(min=0))
+@field_option(
+    PlanOptions,
     "--grid",
     type=_Pair(),
-    default=_pair_text(_DEFAULTS["grid"]),
-    show_default=True,
+    convert=_pair_text,
     help="Cells across x and y of the error map.",
 )
-@click.option(
+@field_option(
+    PlanOptions,
     "--target-mm",
-    "target_mm",
     type=finite(0, min_open=True),
-    default=_DEFAULTS["target_mm"],
-    show_default=True,
     help="Position error (95th percentile) to achieve, mm, whatever the arena's units.",
 )
 @click.option(

@@ -8,9 +8,9 @@ import click
 
 from labeltools.cli._common import (
     READ_ROOT_HELP,
+    field_option,
     image_root_option,
-    output_option,
-    overwrite_option,
+    output_options,
     progress,
     report_done,
 )
@@ -33,18 +33,14 @@ _DEFAULTS = ReportOptions()
     default=None,
     help="Parquet of frame_id, x, y, yaw predicted by a model: error plots and a per-room table.",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--max-points",
     type=click.IntRange(min=100),
-    default=_DEFAULTS.max_points,
-    show_default=True,
     help="Most points in a scatter plot (a seeded random subsample beyond; the report says so).",
 )
-@click.option(
-    "--seed", type=int, default=_DEFAULTS.seed, show_default=True, help="Seed of the subsampling."
-)
-@output_option(help="Report directory to create: index.html plus the PNGs.")
-@overwrite_option
+@field_option(_DEFAULTS, "--seed", type=int, help="Seed of the subsampling.")
+@output_options("Report directory to create: index.html plus the PNGs.")
 @image_root_option(READ_ROOT_HELP)
 def report(
     *,

@@ -9,6 +9,7 @@ import click
 
 from labeltools.cli._common import (
     F,
+    choice_option,
     derived_dataset_options,
     finite,
     progress,
@@ -32,11 +33,10 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
     type=click.IntRange(min=2),
     help="Fill the fold column with K folds instead (not with --test/--val).",
 )
-@click.option(
+@choice_option(
     "--by",
-    type=click.Choice(["block", "sequence", "random"]),
+    choices=["block", "sequence", "random"],
     default="block",
-    show_default=True,
     help="Unit of assignment: time blocks, whole sequences, or single frames (leaks).",
 )
 @click.option(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import click
@@ -9,19 +10,20 @@ import click
 from labeltools.cli._batch import (
     batch_from,
     batch_options,
-    batch_progress,
-    exit_if_some_failed,
     manifest_option,
     recordings_of,
+    refuse_batch_flags,
+    run_batch,
     select_shard,
     shard_of,
 )
 from labeltools.cli._common import (
     DATASET_OUTPUT_HELP,
+    field_option,
+    input_file_option,
     milliseconds,
     onboard_camera_option,
-    output_option,
-    overwrite_option,
+    output_options,
     progress,
     report_done,
 )
@@ -33,30 +35,26 @@ _DEFAULT = SyncOptions()
 
 @click.command(name="sync")
 @click.argument("frames", required=False, type=click.Path(exists=True, dir_okay=True))
-@click.option(
+@input_file_option(
     "--poses",
-    type=click.Path(exists=True, dir_okay=False),
     help="Poses Parquet file written by `labeltools aruco-track` (with --manifest: a "
     "poses column per session).",
 )
-@click.option(
+@input_file_option(
     "--times",
-    type=click.Path(exists=True, dir_okay=False),
     help="CSV frame,timestamp_ns: the onboard stamp of every frame when FRAMES is a video.",
 )
-@click.option(
+@field_option(
+    _DEFAULT,
     "--offset-ms",
     type=milliseconds(),
-    default=_DEFAULT.offset_ms,
-    show_default=True,
     help="The onboard clock is ahead of the overhead clock by this much "
     "(overhead time = onboard stamp - offset).",
 )
-@click.option(
+@field_option(
+    _DEFAULT,
     "--max-gap-ms",
     type=milliseconds(min=0, min_open=True),
-    default=_DEFAULT.max_gap_ms,
-    show_default=True,
     help="Interpolate only between tracked poses less than this far apart in time (tighter "
     "than aruco-track's default: an onboard label should not span a lost stretch).",
 )
@@ -77,8 +75,7 @@ _DEFAULT = SyncOptions()
 @onboard_camera_option
 @manifest_option
 @batch_options
-@output_option(DATASET_OUTPUT_HELP)
-@overwrite_option
+@output_options(DATASET_OUTPUT_HELP)
 def sync_cmd(
     *,
     frames: str | None,
@@ -121,12 +118,7 @@ def sync_cmd(
         raise click.UsageError(
             "give the onboard FRAMES and --poses, or a --manifest listing the sessions"
         )
-    for flag in ("workers", "cluster", "keep_going", "resume", "shard"):
-        if params.pop(flag, None) not in (None, False, 1):
-            raise click.UsageError(
-                f"--{flag.replace('_', '-')} is for several sessions: give a --manifest"
-            )
-    params.pop("layout", None)
+    refuse_batch_flags(params, "is for several sessions: give a --manifest")
 
     # The output may not be, contain or lie inside an input, --overwrite or not (the
     # library checks the listed images too, when it writes).
@@ -178,16 +170,13 @@ def _sync_many(
     options = SyncOptions(**{k: v for k, v in params.items() if k != "sequence"})
     if params.get("sequence"):
         raise click.UsageError("with --manifest, name the sessions in its sequence column")
-    with batch_progress(None, "syncing", len(sessions), word="sessions") as (update, done):
-        report = sync_many(
-            sessions,
-            output,
-            options=options,
-            onboard_camera=onboard_camera,
-            batch=batch,
-            overwrite=overwrite,
-            progress=update,
-            recording_done=done,
-        )
-    report_done(report, wrote=output)
-    exit_if_some_failed(report.failed)
+    step = partial(
+        sync_many,
+        sessions,
+        output,
+        options=options,
+        onboard_camera=onboard_camera,
+        batch=batch,
+        overwrite=overwrite,
+    )
+    run_batch(step, "syncing", len(sessions), word="sessions", wrote=output)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -9,20 +11,22 @@ import click
 
 from labeltools.cli._batch import (
     batch_from,
-    batch_progress,
-    exit_if_some_failed,
     manifest_option,
     recordings_of,
+    refuse_batch_flags,
+    run_batch,
     select_shard,
     session_options,
     shard_of,
 )
 from labeltools.cli._common import (
+    F,
+    field_option,
     finite,
+    input_file_option,
     milliseconds,
     options_of,
-    output_option,
-    overwrite_option,
+    output_options,
     progress,
     report_done,
     warnings_as_notes,
@@ -33,56 +37,48 @@ from labeltools.tracking.config import TrackConfig
 _DEFAULT = TrackConfig()
 
 
+def _rate_limit(flag: str, field: str, what: str) -> Callable[[F], F]:
+    """The TrackConfig ``field``: the fastest motion (``what``) a detection may imply."""
+    return field_option(
+        _DEFAULT,
+        flag,
+        field,
+        type=finite(min=0, min_open=True),
+        help=f"Reject detections implying a faster {what}.",
+    )
+
+
 @click.command(name="aruco-track")
 @click.argument("videos", nargs=-1, type=click.Path(dir_okay=True))
-@click.option(
+@input_file_option(
     "--arena",
-    type=click.Path(exists=True, dir_okay=False),
     help="Arena TOML: dictionary, units, anchors, robot marker ([robot], or [[robot]] tables "
     "for several robots: the poses then get a robot column; see docs/tracking.md); "
     "required unless every --manifest row gives its arena.",
 )
-@click.option(
+@input_file_option(
     "--camera",
-    type=click.Path(exists=True, dir_okay=False),
     help="OpenCV camera file (camera_matrix, distortion_coefficients). Without it the "
     "focal length is estimated from the anchors and distortion is taken as zero.",
 )
-@click.option(
+@input_file_option(
     "--times",
-    type=click.Path(exists=True, dir_okay=False),
     help="CSV frame,timestamp_ns with one row per frame [default: the video's "
     "presentation times, or the ns stamps in image names].",
 )
-@click.option(
+@field_option(
+    _DEFAULT,
     "--max-gap-ms",
     type=milliseconds(min=0),
-    default=_DEFAULT.max_gap_ms,
-    show_default=True,
     help="Interpolate gaps between tracked frames up to this long (marked 'interpolated'); "
     "longer than sync's default because a few lost overhead frames are common and cheap.",
 )
-@click.option(
-    "--max-speed",
-    "max_speed_m_s",
-    type=finite(min=0, min_open=True),
-    default=_DEFAULT.max_speed_m_s,
-    show_default=True,
-    help="Reject detections implying a faster robot (m/s).",
-)
-@click.option(
-    "--max-yaw-rate",
-    "max_yaw_rate_deg_s",
-    type=finite(min=0, min_open=True),
-    default=_DEFAULT.max_yaw_rate_deg_s,
-    show_default=True,
-    help="Reject detections implying a faster turn (deg/s).",
-)
-@click.option(
+@_rate_limit("--max-speed", "max_speed_m_s", "robot (m/s)")
+@_rate_limit("--max-yaw-rate", "max_yaw_rate_deg_s", "turn (deg/s)")
+@field_option(
+    _DEFAULT,
     "--calib-frames",
     type=click.IntRange(min=1),
-    default=_DEFAULT.calib_frames,
-    show_default=True,
     help="Frames of anchor detections the static camera is fitted to.",
 )
 @click.option(
@@ -112,11 +108,10 @@ _DEFAULT = TrackConfig()
 )
 @manifest_option
 @session_options
-@output_option(
+@output_options(
     "Output poses Parquet file; with several videos or --manifest, a folder of one "
     "<session>.parquet each (must not exist unless --overwrite)."
 )
-@overwrite_option
 def aruco_track(
     *,
     videos: tuple[str, ...],
@@ -155,12 +150,9 @@ def aruco_track(
         _track_many(items, arena=arena, camera=camera, times=times, no_roi=no_roi,
                     output=output, overwrite=overwrite, params=params)  # fmt: skip
         return
-    for flag in ("workers", "cluster", "keep_going", "resume", "shard"):
-        if params.pop(flag, None) not in (None, False, 1):
-            raise click.UsageError(
-                f"--{flag.replace('_', '-')} is for several videos (or --manifest); one "
-                "video is tracked in this process"
-            )
+    refuse_batch_flags(
+        params, "is for several videos (or --manifest); one video is tracked in this process"
+    )
     video = str(items[0])
     if not Path(video).exists():
         raise click.BadParameter(f"{video} does not exist", param_hint="VIDEOS")
@@ -216,18 +208,6 @@ def _track_many(
     config = options_of(TrackConfig, params, roi=not no_roi)
     hints = [frame_count_hint(s.video) for s in sessions]
     total = None if None in hints else sum(h for h in hints if h is not None)
-    with (
-        warnings_as_notes("labeltools.tracking"),
-        batch_progress(total, "tracking", len(sessions), word="sessions") as (update, done),
-    ):
-        report = track_many(
-            sessions,
-            output,
-            config=config,
-            batch=batch,
-            overwrite=overwrite,
-            progress=update,
-            recording_done=done,
-        )
-    report_done(report, wrote=output)
-    exit_if_some_failed(report.failed)
+    step = partial(track_many, sessions, output, config=config, batch=batch, overwrite=overwrite)
+    with warnings_as_notes("labeltools.tracking"):
+        run_batch(step, "tracking", len(sessions), length=total, word="sessions", wrote=output)

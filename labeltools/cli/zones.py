@@ -7,7 +7,9 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
+    choice_option,
     derived_dataset_options,
+    field_option,
     finite,
     options_of,
     progress,
@@ -49,90 +51,80 @@ def _parse_rooms(value: str) -> list[str] | None:
     "splitting the visited floor at its narrow passages (doors), then zone each "
     "(docs/zones.md).",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--k-min",
     type=int,
-    default=_DEFAULTS.k_min,
-    show_default=True,
     callback=_check_k_min,
     help="Fewest zones tried per room (>= 2).",
 )
-@click.option(
-    "--k-max",
-    type=int,
-    default=_DEFAULTS.k_max,
-    show_default=True,
-    help="Most zones tried per room (>= --k-min).",
-)
-@click.option(
+@field_option(_DEFAULTS, "--k-max", type=int, help="Most zones tried per room (>= --k-min).")
+@choice_option(
     "--axis",
-    type=click.Choice(["none", "auto", "x", "y"]),
+    choices=["none", "auto", "x", "y"],
     default=_DEFAULTS.axis or "none",
-    show_default=True,
     help="none: zone = cluster. auto (principal axis), x, y: cut the room into k slabs "
     "along the axis at the boundaries between clusters, so every zone is an interval.",
 )
-@click.option(
+@choice_option(
     "--features",
-    type=click.Choice(["xy", "xyyaw"]),
+    choices=["xy", "xyyaw"],
     default=DEFAULT_FEATURES,
-    show_default=True,
     help="Cluster on position, or on position and heading.",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--neighbors",
+    field="n_neighbors",
     type=click.IntRange(min=1),
-    default=_DEFAULTS.n_neighbors,
-    show_default=True,
     help="Neighbours per landmark cell in the affinity graph.",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--sample",
     type=click.IntRange(min=2),
-    default=_DEFAULTS.sample,
-    show_default=True,
     help="Frames the silhouette is scored on (seeded, the same for every k).",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--seed",
     type=int,
-    default=_DEFAULTS.seed,
-    show_default=True,
     help="Seed of k-means, the eigen-solver start vector and the sample.",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--cell",
     type=finite(min=0, min_open=True),
-    default=_DEFAULTS.cell,
+    show_default=False,
     help="Side of the landmark grid the clustering runs on, in the dataset's unit "
     "[default: 0.15 m, i.e. 150 in a dataset in mm] (thin --cell is its density cell, not this).",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--yaw-scale",
     type=finite(min=0, min_open=True),
-    default=_DEFAULTS.yaw_scale,
+    show_default=False,
     help="With --features xyyaw: length one radian of heading counts as [default: 1 m].",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--max-representatives",
     type=click.IntRange(min=2),
-    default=_DEFAULTS.max_representatives,
-    show_default=True,
     help="Cap on landmark cells per room (larger cells are used above it).",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--prefer-fewer",
     type=finite(min=0),
-    default=_DEFAULTS.prefer_fewer,
+    show_default=False,
     metavar="EPS",
     help="Choose the fewest zones whose silhouette is within EPS of the best "
     "(silhouette curves of plain rooms are often flat).",
 )
-@click.option(
+@field_option(
+    _DEFAULTS,
     "--min-zone-frames",
     type=click.IntRange(min=0),
-    default=_DEFAULTS.min_zone_frames,
-    show_default=True,
     help="Only choose a k whose every zone has at least this many frames.",
 )
 def split_rooms(
