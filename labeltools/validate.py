@@ -315,16 +315,16 @@ def _check_png(fh: Any, head: bytes, size: int) -> ImageCheck:
             reason=f"is a PNG file with an invalid header ({width}x{height}, depth {depth}, "
             f"colour type {colour})",
         )
-    fh.seek(max(0, size - len(_PNG_IEND)))
-    if fh.read(len(_PNG_IEND)) != _PNG_IEND:
-        return ImageCheck(
-            ok=False,
-            format="png",
-            width=width,
-            height=height,
-            reason=f"is a truncated PNG file ({size:,} bytes, no IEND chunk at the end)",
-        )
-    return ImageCheck(ok=True, format="png", width=width, height=height)
+    return _tail_check(
+        fh,
+        size,
+        "png",
+        width,
+        height,
+        tail=len(_PNG_IEND),
+        missing="no IEND chunk at the end",
+        ends=lambda tail: tail == _PNG_IEND,
+    )
 
 
 def _check_jpeg(fh: Any, size: int) -> ImageCheck:
@@ -357,16 +357,41 @@ def _check_jpeg(fh: Any, size: int) -> ImageCheck:
         pos += 2 + length
     if width == 0 or height == 0:
         return ImageCheck(ok=False, format="jpeg", reason=f"is a JPEG file of {width}x{height}")
-    fh.seek(max(0, size - _JPEG_TAIL))
-    if b"\xff\xd9" not in fh.read(_JPEG_TAIL):
+    return _tail_check(
+        fh,
+        size,
+        "jpeg",
+        width,
+        height,
+        tail=_JPEG_TAIL,
+        missing="no end-of-image marker",
+        ends=lambda tail: b"\xff\xd9" in tail,
+    )
+
+
+def _tail_check(
+    fh: Any,
+    size: int,
+    fmt: Literal["png", "jpeg"],
+    width: int,
+    height: int,
+    *,
+    tail: int,
+    missing: str,
+    ends: Callable[[bytes], bool],
+) -> ImageCheck:
+    """The check of a file whose header is fine: truncated unless its last ``tail`` bytes
+    ``ends`` the format's way (``missing`` says what is missing otherwise)."""
+    fh.seek(max(0, size - tail))
+    if not ends(fh.read(tail)):
         return ImageCheck(
             ok=False,
-            format="jpeg",
+            format=fmt,
             width=width,
             height=height,
-            reason=f"is a truncated JPEG file ({size:,} bytes, no end-of-image marker)",
+            reason=f"is a truncated {fmt.upper()} file ({size:,} bytes, {missing})",
         )
-    return ImageCheck(ok=True, format="jpeg", width=width, height=height)
+    return ImageCheck(ok=True, format=fmt, width=width, height=height)
 
 
 def decode_image(path: PathLike) -> ImageCheck:
