@@ -23,7 +23,7 @@ import pytest
 from labeltools.errors import InputError, ParameterError
 from labeltools.synth import SessionInfo
 from labeltools.tracking import TrackConfig, TrackReport, track_video
-from labeltools.tracking.frames import _prefetch, iter_frames
+from labeltools.tracking.frames import iter_frames, read_ahead
 from tests.factories.sessions import make_session
 from tests.test_tracking_render import Session
 from tests.test_tracking_render import make_session as make_frames_session
@@ -200,7 +200,7 @@ def test_errors_of_the_source_are_re_raised_in_order() -> None:
     before = _readers()
     got: list[int] = []
     with pytest.raises(RuntimeError) as exc:
-        for i, _, _ in _prefetch(source(), depth=2):
+        for i, _, _ in read_ahead(source(), depth=2):
             got.append(i)
     assert exc.value is boom and got == [0, 1, 2]
     _assert_readers_stop(before)
@@ -270,7 +270,7 @@ def test_memory_is_bounded_by_the_queue() -> None:
             yield i, i, np.zeros((2, 2), np.uint8)
 
     before = _readers()
-    frames = _prefetch(source(), depth=depth)
+    frames = read_ahead(source(), depth=depth)
     next(frames)
     # The reader fills the queue and waits: at most depth in the queue, one waiting to
     # go in, one handed out. Waiting longer can only let it make more, never fewer.

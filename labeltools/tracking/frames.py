@@ -316,7 +316,7 @@ def iter_frames(
         if p.is_dir()
         else _iter_video(p, times, times_source, grey=grey, threads=decode_threads)
     )
-    frames = _prefetch(src, depth=prefetch) if prefetch > 0 else src
+    frames = read_ahead(src, depth=prefetch) if prefetch > 0 else src
     with contextlib.closing(frames):  # stops the reader thread whatever happens here
         yield from _checked(frames, p, times, times_source)
 
@@ -357,7 +357,7 @@ def _stop_readers() -> None:
         worker.join(timeout=2.0)
 
 
-def _prefetch(
+def read_ahead(
     source: Iterator[tuple[int, int, UInt8Array]], *, depth: int
 ) -> Generator[tuple[int, int, UInt8Array], None, None]:
     """Run ``source`` in a thread, at most ``depth`` items ahead; errors are re-raised here."""
