@@ -577,3 +577,31 @@ def test_unscored_k_are_named_in_words(tmp_path: Path) -> None:
     text = split_rooms(src, tmp_path / "z", k_range=(2, 15)).summary()
     assert "not scored: the room has too few occupied cells" in text, text
     assert "(-:" not in text
+
+
+def test_report_draws_the_free_space_of_discovered_rooms(tmp_path: Path) -> None:
+    from labeltools.dataset import Card, Dataset
+    from labeltools.report import write_report
+    from labeltools.report.zones import free_space
+    from labeltools.zones import ZONES_NAME, split_rooms
+
+    xy, _ = scene(two_rooms(), 0)
+    src = Dataset(frames=_frames(xy[::3] * 1000.0), card=Card(name="floor", units="mm"))
+    out = tmp_path / "zoned"
+    split_rooms(src, out, discover=True, k_range=(2, 3), sample=300)
+    doc = json.loads((out / ZONES_NAME).read_text())
+    found = free_space(doc)
+    assert found is not None
+    rasters, rooms, doors = found
+    assert [r[0] for r in rooms] == ["room-1", "room-2"] and len(doors) == 1
+    assert rasters[0].labels.shape == tuple(doc["discovery"]["rasters"][0]["shape"])
+    # Without a discovery, or with a damaged raster, there is no picture (and no error).
+    assert free_space({"rooms": {}}) is None
+    broken = json.loads(json.dumps(doc))
+    broken["discovery"]["rasters"][0]["labels"] = "not base64 zlib"
+    assert free_space(broken) is None
+    pytest.importorskip("matplotlib")
+    result = write_report(out, tmp_path / "report")
+    assert "free_space.png" in result.figures
+    html = (tmp_path / "report" / "index.html").read_text()
+    assert "Free space and discovered rooms" in html

@@ -15,7 +15,7 @@ from labeltools.dataset import Dataset
 from labeltools.report._data import category_codes, finite_number, has_values, xy_of
 from labeltools.report._figures import Context, Fig, Section, ground_axes, new_figure, palette
 
-__all__ = ["SilhouetteCurves", "section_zones", "silhouette_curves"]
+__all__ = ["SilhouetteCurves", "free_space", "section_zones", "silhouette_curves"]
 
 #: Panel title -> (ks, scores, chosen k) of one room.
 SilhouetteCurves: TypeAlias = dict[str, tuple[list[int], list[float], int | None]]
@@ -103,34 +103,117 @@ def section_zones(ds: Dataset, ctx: Context) -> Section:
         sec.figures.append(_category_scatter(ctx, xy, idx, label, "zones.png", "zone"))
     else:
         sec.skipped.append(("zones", "no zone column: run `labeltools split-rooms` first"))
-    curves = _read_curves(ds, sec)
-    if curves is not None:
+    doc = _read_zones(ds, sec)
+    if doc is None:
+        return sec
+    discovery = free_space(doc)
+    if discovery is not None:
+        sec.figures.append(_free_space_figure(ctx, xy, *discovery))
+    curves = silhouette_curves(doc)
+    if curves is None:
+        sec.skipped.append(
+            (_CURVES, f"{_zones_name()} has no per-room silhouette scores this report understands")
+        )
+    else:
         sec.figures.append(_silhouette_figure(ctx, curves))
     return sec
 
 
-def _read_curves(ds: Dataset, sec: Section) -> SilhouetteCurves | None:
-    """The silhouette curves of the dataset's zones.json (None, noted in ``sec``, if none)."""
+_CURVES = "silhouette vs k"
+
+
+def _zones_name() -> str:
     from labeltools.zones import ZONES_NAME
 
-    what = "silhouette vs k"
-    zpath = ds.root / ZONES_NAME if ds.root is not None else None
+    return ZONES_NAME
+
+
+def _read_zones(ds: Dataset, sec: Section) -> Any:
+    """The dataset's zones.json document (None, noted in ``sec``, if there is none)."""
+    name = _zones_name()
+    zpath = ds.root / name if ds.root is not None else None
     if zpath is None or not zpath.is_file():
         sec.skipped.append(
-            (what, f"no {ZONES_NAME} in the dataset: `labeltools split-rooms` writes it")
+            (_CURVES, f"no {name} in the dataset: `labeltools split-rooms` writes it")
         )
         return None
     try:
-        doc = json.loads(zpath.read_text(encoding="utf-8"))
+        return json.loads(zpath.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        sec.skipped.append((what, f"{ZONES_NAME} is not readable JSON ({exc})"))
+        sec.skipped.append((_CURVES, f"{name} is not readable JSON ({exc})"))
         return None
-    curves = silhouette_curves(doc)
-    if curves is None:
-        sec.skipped.append(
-            (what, f"{ZONES_NAME} has no per-room silhouette scores this report understands")
+
+
+#: A discovered room: its name and centre; a cut between rooms: its middle and width.
+_Room: TypeAlias = tuple[str, float, float]
+_Door: TypeAlias = tuple[float, float, float]
+
+
+def free_space(doc: Any) -> tuple[list[Any], list[_Room], list[_Door]] | None:
+    """The rasters, rooms and doors of a zones.json's ``discovery`` (``split-rooms --rooms
+    discover``), or None when it has none this report understands."""
+    import zlib
+
+    from labeltools.zones.discover_records import RoomRaster
+
+    d = doc.get("discovery") if isinstance(doc, Mapping) else None
+    if not isinstance(d, Mapping) or not isinstance(d.get("rasters"), list):
+        return None
+    try:
+        rasters = [RoomRaster.from_json(r) for r in d["rasters"]]
+        rooms = [
+            (str(k), float(v["centre"][0]), float(v["centre"][1])) for k, v in d["rooms"].items()
+        ]
+        doors = [(float(e["x"]), float(e["y"]), float(e["width"])) for e in d.get("doors", [])]
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, zlib.error):
+        return None  # a hand-edited or truncated document: no figure rather than a crash
+    return (rasters, rooms, doors) if rasters else None
+
+
+def _free_space_figure(
+    ctx: Context, xy: FloatArray, rasters: list[Any], rooms: list[_Room], doors: list[_Door]
+) -> Fig:
+    """The free-space picture of room discovery: each room's free space (pale where no
+    frame is, full colour where one is), specks in grey, the cuts and the room names."""
+    fig = ctx.ground_figure()
+    ax = fig.add_subplot()
+    colours = np.asarray(palette(len(rooms)), dtype=np.float64)
+    for r in rasters:
+        rgba = np.zeros((*r.labels.shape, 4))
+        room = r.labels >= 0
+        rgba[room] = colours[r.labels[room] % len(colours)]
+        rgba[room, 3] = np.where(r.visited[room], 0.85, 0.3)
+        rgba[r.labels == -2] = (0.5, 0.5, 0.5, 0.6)
+        ax.imshow(rgba, origin="lower", extent=r.extent, interpolation="nearest", zorder=1)
+    if doors:
+        dx, dy, _ = np.asarray(doors).T
+        ax.plot(dx, dy, "D", color="black", ms=6, mfc="white", mew=1.5, zorder=3, label="cut")
+        ax.legend(loc="best", fontsize=7)
+    for name, cx, cy in rooms:
+        ax.annotate(
+            name,
+            (cx, cy),
+            ha="center",
+            fontsize=7,
+            zorder=4,
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.7, "lw": 0},
         )
-    return curves
+    corners = [np.array([[x0, y0], [x1, y1]]) for x0, x1, y0, y1 in (r.extent for r in rasters)]
+    ground_axes(ax, ctx, np.concatenate([xy, *corners]))
+    ax.set_title(f"Free space and discovered rooms ({len(rooms)} rooms, {len(doors)} cuts)")
+    cell = max(r.cell for r in rasters)
+    widths = ", ".join(f"{w:g}" for *_, w in doors[:8]) + (", ..." if len(doors) > 8 else "")
+    cuts = f" Cut widths ({ctx.units}): {widths}." if doors else ""
+    return Fig(
+        ctx.save(fig, "free_space.png"),
+        "Free space and discovered rooms",
+        f"From {_zones_name()}: the free space room discovery rasterised (cells of "
+        f"{cell:g} {ctx.units}; full colour where frames are, pale where the robot's "
+        "footprint or a filled gap is, grey: specks too small for a room), coloured by the "
+        "room it gave each cell, and the cuts (diamonds) where it split the floor at a "
+        f"narrow passage.{cuts} Rooms that should be one, or one that should be two, show "
+        "here first: tune `door_width` / `min_room_width` (DiscoverOptions, docs/zones.md).",
+    )
 
 
 def _silhouette_figure(ctx: Context, curves: SilhouetteCurves) -> Fig:
