@@ -57,9 +57,10 @@ def quat_normalize(q: ArrayLike) -> FloatArray:
     n = np.linalg.norm(arr, axis=-1, keepdims=True)
     if not np.all(np.isfinite(n)) or np.any(n == 0):
         raise ValueError("quaternion with zero or non-finite norm")
+    # In place on one new array: a recording's quaternions are not copied three times.
     unit: FloatArray = arr / n
-    out: FloatArray = np.where(unit[..., :1] < 0, -unit, unit)
-    return out
+    np.negative(unit, out=unit, where=unit[..., :1] < 0)
+    return unit
 
 
 def quat_conjugate(q: ArrayLike) -> FloatArray:

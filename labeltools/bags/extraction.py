@@ -588,9 +588,7 @@ def _pair(
     if (nzp := int((~pose_valid).sum())) > 0:
         dropped_pose["zero header stamp"] = nzp
         warnings.append(f"{bag.label}: {nzp} pose(s) on {pt.name} have a zero stamp: dropped")
-    p_t, p_xyz, p_q, more = clean_poses(
-        pose_t[pose_valid], track.xyz[pose_valid], track.q[pose_valid]
-    )
+    p_t, p_xyz, p_q, more = clean_poses(pose_t, track.xyz, track.q, valid=pose_valid)
     dropped_pose |= more
     chained = track.tree is not None and match.mode == "interpolate"
     if p_t.size == 0 and not chained:

@@ -8,7 +8,7 @@ from typing import Unpack
 
 import numpy as np
 
-from labeltools._typing import FloatArray, IntArray
+from labeltools._typing import BoolArray, FloatArray, IntArray
 from labeltools.errors import BagError
 from labeltools.sync.approximate import approximate_time
 from labeltools.sync.interpolation import interpolate_quat
@@ -36,9 +36,14 @@ class Match:
 
 
 def clean_poses(
-    stamps: IntArray, xyz: FloatArray, q: FloatArray
+    stamps: IntArray, xyz: FloatArray, q: FloatArray, *, valid: BoolArray | None = None
 ) -> tuple[IntArray, FloatArray, FloatArray, dict[str, int]]:
-    """Sort by stamp; drop zero stamps, non-finite values, zero quaternions, duplicates."""
+    """Sort by stamp; drop zero stamps, non-finite values, zero quaternions, duplicates.
+
+    Only the poses ``valid`` (default: all) are considered, and those dropped are counted
+    among them. The kept poses are gathered once, so no intermediate copies of the arrays
+    are made (a recording's poses are held once more, not three times).
+    """
     dropped: dict[str, int] = {}
     with np.errstate(over="ignore", invalid="ignore"):
         # A damaged message may hold huge doubles: their norm overflows to inf.
@@ -49,21 +54,22 @@ def clean_poses(
             & np.isfinite(n)
             & (n > 1e-9)
         )
-    if (bad := int((~finite).sum())) > 0:
+    considered = np.ones_like(finite) if valid is None else valid
+    if (bad := int((considered & ~finite).sum())) > 0:
         dropped[
             f"invalid pose (non-finite, position beyond {MAX_POSITION_M:.0e} m, or zero quaternion)"
         ] = bad
-    keep = finite
-    stamps, xyz, q = stamps[keep], xyz[keep], q[keep]
-    order = np.argsort(stamps, kind="stable")
-    stamps, xyz, q = stamps[order], xyz[order], q[order]
-    first = np.ones(stamps.size, dtype=bool)
-    first[1:] = np.diff(stamps) != 0
+    idx = np.flatnonzero(considered & finite)
+    idx = idx[np.argsort(stamps[idx], kind="stable")]
+    sorted_t = stamps[idx]
+    first = np.ones(idx.size, dtype=bool)
+    first[1:] = np.diff(sorted_t) != 0
     if (dup := int((~first).sum())) > 0:
         dropped["duplicate pose stamp (first kept)"] = dup
     from labeltools.geometry import quat_normalize
 
-    return stamps[first], xyz[first], quat_normalize(q[first]), dropped
+    idx = idx[first]
+    return sorted_t[first], xyz[idx], quat_normalize(q[idx]), dropped
 
 
 def match_pairs(
