@@ -1021,6 +1021,22 @@ def test_damaged_pose_values_are_dropped_quietly() -> None:
     assert t.tolist() == [1] and sum(dropped.values()) == 3
 
 
+def test_clean_poses_with_a_mask_is_cleaning_the_masked_poses() -> None:
+    rng = np.random.default_rng(7)
+    n = 500
+    stamps = rng.integers(1, 60, n).astype(np.int64)  # many duplicates, unsorted
+    xyz = rng.normal(size=(n, 3))
+    xyz[::37] = np.nan
+    q = rng.normal(size=(n, 4))
+    q[::41] = 0.0
+    valid = rng.random(n) > 0.3
+    got = matching.clean_poses(stamps, xyz, q, valid=valid)
+    want = matching.clean_poses(stamps[valid], xyz[valid], q[valid])
+    for a, b in zip(got[:3], want[:3], strict=True):
+        assert np.array_equal(a, b)
+    assert got[3] == want[3] and sum(got[3].values()) > 0
+
+
 def test_error_text_quotes_bytes_briefly() -> None:
     try:
         (b"\xed" + bytes(range(200))).decode()
