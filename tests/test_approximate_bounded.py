@@ -70,6 +70,17 @@ def options(rng: np.random.Generator, stamps: list[IntArray]) -> dict[str, Any]:
     }
 
 
+def resumed(
+    walk: Any, stamps: list[IntArray], head: IntArray, cut: list[int], kw: dict[str, Any]
+) -> list[list[int]]:
+    """The sets of ``head`` (matched up to ``cut``) and of ``walk`` run again from the cut,
+    in the input's indices: what the whole input gives if the cut is sound."""
+    rest, _ = walk([s[x:] for s, x in zip(stamps, cut, strict=True)], **kw)
+    got = np.concatenate([head, rest + np.array(cut)]) if rest.size else head
+    out: list[list[int]] = got.tolist()
+    return out
+
+
 def cases(seed: int, count: int, topics: tuple[int, int]) -> list[tuple[Any, ...]]:
     rng = np.random.default_rng(seed)
     out = []
@@ -211,11 +222,8 @@ def test_n_topic_walk_cuts_where_a_new_policy_can_take_over() -> None:
                 assert head.tolist() == want
                 continue
             n_cuts += 1
-            rest, _ = approximate_bounded.bounded(
-                [s[x:] for s, x in zip(stamps, cut, strict=True)], **kw
-            )
-            got = np.concatenate([head, rest + np.array(cut)]) if rest.size else head
-            assert got.tolist() == want, (stamps, qs, opts, flush, least)
+            got = resumed(approximate_bounded.bounded, stamps, head, cut, kw)
+            assert got == want, (stamps, qs, opts, flush, least)
     assert n_cuts > 100
 
 

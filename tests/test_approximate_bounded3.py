@@ -11,7 +11,7 @@ import pytest
 from labeltools._typing import IntArray
 from labeltools.sync import approximate, approximate_bounded, approximate_bounded3
 from labeltools.sync.approximate import approximate_time
-from tests.test_approximate_bounded import cam_odo, cases, constants, ref_sets
+from tests.test_approximate_bounded import cam_odo, cases, constants, ref_sets, resumed
 
 
 def drop_heavy(rng: np.random.Generator) -> list[IntArray]:
@@ -78,11 +78,8 @@ def test_unrolled_walk_cuts_where_the_n_topic_walk_does() -> None:
                 assert head.tolist() == want
                 continue
             n_cuts += 1
-            rest, _ = approximate_bounded3.bounded3(
-                [s[x:] for s, x in zip(stamps, cut, strict=True)], **kw
-            )
-            got = np.concatenate([head, rest + np.array(cut)]) if rest.size else head
-            assert got.tolist() == want, (stamps, qs, opts, flush, least)
+            got = resumed(approximate_bounded3.bounded3, stamps, head, cut, kw)
+            assert got == want, (stamps, qs, opts, flush, least)
     assert n_cuts > 100
 
 
