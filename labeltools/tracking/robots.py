@@ -4,7 +4,8 @@ Every robot of the arena is measured, gated and gap-filled on its own (:func:`ru
 its marker's corners mapped through the plane of its own height, its own speed and yaw
 rate gates, its own gaps. The camera is shared: fitted once to the anchors, and refined
 (``refine_camera``) over the first robot's detections only; the marker-height check runs
-for every robot (:func:`robot_segments`).
+for every robot (:func:`~labeltools.tracking.segments.marker_height` on the camera fits
+moved to the robot's plane).
 
 With several robots the poses table has a ``robot`` column (the robot's marker id) and one
 row per robot per frame, frame by frame in the arena's robot order
@@ -30,12 +31,10 @@ from labeltools.tracking.kernels import fill_gaps, gate_motion, marker_pose
 from labeltools.tracking.poses import arena_json
 from labeltools.tracking.segments import (
     Segments,
-    at_height,
     in_segment,
-    marker_height,
     plane_height,
 )
-from labeltools.tracking.selfcheck import FitNoise, HeightEstimate
+from labeltools.tracking.selfcheck import HeightEstimate
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -46,7 +45,6 @@ __all__ = [
     "gate",
     "measure_segments",
     "multi_poses_table",
-    "robot_segments",
     "robot_track",
     "run_robot",
     "summed_rejections",
@@ -198,21 +196,6 @@ def run_robot(
     return RobotRun(
         robot, have, mapped, m, keep, filled, xf, yf, yawf, status, rejected, segments, height
     )
-
-
-def robot_segments(
-    corners: FloatArray,
-    have: BoolArray,
-    segments: Segments,
-    robot: RobotSpec,
-    noise: FitNoise,
-    cfg: TrackConfig,
-) -> tuple[Segments, HeightEstimate | None]:
-    """The first robot's camera fits (``segments``, refined or not) moved to the plane of
-    another ``robot``'s marker, and that marker's height as its apparent size says (used
-    with ``estimate_height``)."""
-    segs = [(s, at_height(g, robot.height)) for s, g in segments]
-    return marker_height(corners, have, segs, robot, noise, cfg)
 
 
 def robot_track(run: RobotRun) -> RobotTrack:

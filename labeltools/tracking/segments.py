@@ -63,7 +63,7 @@ def marker_height(
         return segments, None
     height = best[1]
     if cfg.estimate_height:
-        segments = [(s, at_height(g, height.height)) for s, g in segments]
+        segments = at_height(segments, height.height)
     return segments, height
 
 
@@ -94,8 +94,12 @@ def with_camera(g: PlaneMap | None, r: Refinement | None) -> PlaneMap | None:
     return dataclasses.replace(g, camera=r.camera, reproj_err_px=r.anchor_rms_after)
 
 
-def at_height(g: PlaneMap | None, height: float) -> PlaneMap | None:
-    """``g`` mapping through the plane z = ``height`` (when it maps through a camera)."""
+def at_height(segments: Segments, height: float) -> Segments:
+    """``segments`` mapping through the plane z = ``height`` (the fits through a camera)."""
+    return [(s, _through_plane(g, height)) for s, g in segments]
+
+
+def _through_plane(g: PlaneMap | None, height: float) -> PlaneMap | None:
     if g is None or g.camera is None or g.img_to_plane is not None:
         return g
     return dataclasses.replace(g, plane_h=height)

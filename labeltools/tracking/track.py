@@ -70,12 +70,17 @@ from labeltools.tracking.robots import (
     Measured,
     RobotRun,
     multi_poses_table,
-    robot_segments,
     robot_track,
     run_robot,
     summed_rejections,
 )
-from labeltools.tracking.segments import Segments, choose_cameras, plane_height
+from labeltools.tracking.segments import (
+    Segments,
+    at_height,
+    choose_cameras,
+    marker_height,
+    plane_height,
+)
 from labeltools.tracking.selfcheck import (
     FitNoise,
     MotionMonitor,
@@ -706,7 +711,8 @@ def _robot_runs(
     )
     runs = [run_robot(ts, corners[0], haves[0], segments, arena.robot, height, cfg, arena.units)]
     for robot, c, have in zip(arena.robots[1:], corners[1:], haves[1:], strict=True):
-        segs, h = robot_segments(c, have, segments, robot, noise, cfg)
+        moved = at_height(segments, robot.height)
+        segs, h = marker_height(c, have, moved, robot, noise, cfg)
         runs.append(run_robot(ts, c, have, segs, robot, h, cfg, arena.units))
     return runs, segments, refined
 
