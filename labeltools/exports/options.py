@@ -15,6 +15,7 @@ from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias, TypedDict, TypeVar
 
+from labeltools._records import overridden
 from labeltools.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -196,7 +197,7 @@ def resolve_options(
             f"{', '.join(sorted(takes))}"
         )
     if isinstance(options, kind):
-        return dataclasses.replace(options, **overrides) if overrides else options
+        return overridden(kind, options, overrides)
     names = {f.name for f in dataclasses.fields(kind)}
     carried = {
         f.name: getattr(options, f.name)

@@ -5,7 +5,6 @@ algorithm is :mod:`labeltools.zones.discover`.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ from typing import TYPE_CHECKING, Any, TypedDict
 import numpy as np
 import numpy.typing as npt
 
+from labeltools._records import overridden
 from labeltools._typing import BoolArray, IntArray, Units
 from labeltools.errors import ParameterError
 from labeltools.zones.options import unit_scale
@@ -99,9 +99,7 @@ class DiscoverOptions:
         cls, options: DiscoverOptions | None = None, /, **overrides: Unpack[DiscoverParams]
     ) -> DiscoverOptions:
         """``options`` (default: the defaults) with the fields in ``overrides`` replaced."""
-        if options is None:
-            return cls(**overrides)
-        return dataclasses.replace(options, **overrides) if overrides else options
+        return overridden(cls, options, overrides)
 
     def resolved(self, units: Units) -> dict[str, float | int]:
         """The options as used in ``units``: every length resolved (what ``zones.json``

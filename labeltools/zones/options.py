@@ -7,12 +7,12 @@ One frozen options object carries the tuning from the CLI through
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias, TypedDict
 
+from labeltools._records import overridden
 from labeltools._typing import IntArray, Units
 from labeltools.errors import ParameterError
 
@@ -117,9 +117,7 @@ class ZoneOptions:
         cls, options: ZoneOptions | None = None, /, **overrides: Unpack[ZoneParams]
     ) -> ZoneOptions:
         """``options`` (default: the defaults) with the fields in ``overrides`` replaced."""
-        if options is None:
-            return cls(**overrides)
-        return dataclasses.replace(options, **overrides) if overrides else options
+        return overridden(cls, options, overrides)
 
     @property
     def k_min(self) -> int:
