@@ -25,6 +25,7 @@ from labeltools.rig.calibrate import (
     parse_board,
     select_views,
 )
+from labeltools.rig.options import CalibrateOptions
 from tests.factories.charuco import (
     BOARD_CHARUCO,
     BOARD_CHESS,
@@ -163,6 +164,41 @@ def test_views_in_one_corner_are_refused_or_warned(corner_views: Path, tmp_path:
     assert load_camera(out).image_width == 800
     assert any("min_coverage=0.4" in w for w in report.warnings)
     assert report.calibration.coverage_fraction < 0.25
+
+
+@pytest.mark.parametrize(
+    ("fields", "words"),
+    [
+        ({"min_coverage": 1.5}, "min_coverage=1.5 must be a fraction from 0 to 1"),
+        ({"max_rms": float("nan")}, "max_rms=nan must be a positive number of pixels"),
+        ({"max_rms": 0.0}, "max_rms=0.0 must be a positive number of pixels"),
+        ({"max_views": 3}, "max_views=3 must be at least 4"),
+    ],
+)
+def test_options_are_checked_before_anything_is_read(
+    fields: dict[str, float], words: str, tmp_path: Path
+) -> None:
+    with pytest.raises(ParameterError, match=words):
+        CalibrateOptions(**fields)  # type: ignore[arg-type]
+    # The same check, given as single keywords, runs before the source is looked at.
+    with pytest.raises(ParameterError, match=words):
+        calibrate(tmp_path / "no such folder", BOARD_CHARUCO, tmp_path / "c.yaml", **fields)  # type: ignore[arg-type]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_options_record_and_single_keywords_agree(corner_views: Path, tmp_path: Path) -> None:
+    by_record = calibrate(
+        corner_views, BOARD_CHARUCO, tmp_path / "a.yaml", options=CalibrateOptions(force=True)
+    )[1]
+    base = CalibrateOptions(force=True, max_views=10)
+    by_override = calibrate(
+        corner_views, BOARD_CHARUCO, tmp_path / "b.yaml", options=base, max_views=40
+    )[1]
+    assert by_record.views == by_override.views
+    assert by_record.warnings == by_override.warnings
+    with pytest.raises(TypeError, match="max_view"):
+        calibrate(corner_views, BOARD_CHARUCO, tmp_path / "c.yaml", max_view=10)  # type: ignore[call-arg]
+    assert not (tmp_path / "c.yaml").exists()
 
 
 def test_chessboard_path() -> None:

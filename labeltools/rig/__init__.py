@@ -1,7 +1,6 @@
-"""The physical rig: print-ready marker sheets (``markers``), the arena file template
-(``template``), calibration boards (``board``), camera calibration from ChArUco or
-chessboard views (``calibrate``) and the camera-placement planner (``plan``, its report in
-``plan_report``).
+"""The physical rig: marker sheets (``markers``), the arena file template (``template``),
+calibration boards (``board``), camera calibration (``calibrate``; its options and the sheets'
+page in ``options``) and the camera-placement planner (``plan``, its report in ``plan_report``).
 
 Importing this package loads none of its modules (OpenCV only when a function runs).
 """
@@ -28,6 +27,7 @@ if TYPE_CHECKING:
         sheet_markers,
         write_marker_sheets,
     )
+    from labeltools.rig.options import CalibrateOptions
     from labeltools.rig.plan import PlanOptions, plan_rig
     from labeltools.rig.plan_report import PlanReport, PlanView, write_plan
     from labeltools.rig.template import (
@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 _HOMES = {
     "BoardDetector": "calibrate",
     "BoardSpec": "board",
+    "CalibrateOptions": "options",
     "Calibration": "calibrate",
     "CalibrationReport": "calibrate",
     "board_sheet": "board",
@@ -66,6 +67,7 @@ __all__ = [
     "ArenaTemplateReport",
     "BoardDetector",
     "BoardSpec",
+    "CalibrateOptions",
     "Calibration",
     "CalibrationReport",
     "MarkerSheetsReport",

@@ -17,6 +17,7 @@ import numpy as np
 
 from labeltools._typing import FloatArray, PathLike, UInt8Array
 from labeltools.errors import ParameterError
+from labeltools.rig.options import DEFAULT_PAGE, check_page
 
 __all__ = [
     "BoardKind",
@@ -238,7 +239,7 @@ def _runs(bits: UInt8Array, x0: float, y0: float, side: float) -> list[Any]:
     return boxes
 
 
-def board_sheet(board: str | BoardSpec, *, page: str = "a4") -> BoardSheet:
+def board_sheet(board: str | BoardSpec, *, page: str = DEFAULT_PAGE) -> BoardSheet:
     """A print-ready page of ``board`` at exact size (portrait, or landscape when only that
     fits), with a label and the 100 mm ruler of the marker sheets.
 
@@ -251,8 +252,7 @@ def board_sheet(board: str | BoardSpec, *, page: str = "a4") -> BoardSheet:
     from labeltools.rig import markers as mk
 
     spec = parse_board(board) if isinstance(board, str) else board
-    if page not in mk.PAGE_SIZES_MM:
-        raise ParameterError(f"page={page!r} is not a known page size; use one of a4, letter")
+    check_page(page)
     bw, bh = spec.size_mm
     label_mm = 2 * mk.LABEL_LEAD_MM
     pw, ph = mk.PAGE_SIZES_MM[page]
@@ -353,7 +353,7 @@ class BoardSheetReport:
 
 
 def write_board_sheet(
-    board: str | BoardSpec, out: PathLike, *, page: str = "a4", overwrite: bool = False
+    board: str | BoardSpec, out: PathLike, *, page: str = DEFAULT_PAGE, overwrite: bool = False
 ) -> tuple[Path, BoardSheetReport]:
     """Write ``board.pdf`` and ``board.svg`` (one page, exact size) into the folder ``out``
     (an ``export`` folder: atomic, refused if it exists unless ``overwrite``)."""

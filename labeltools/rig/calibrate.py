@@ -29,10 +29,11 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Unpack
 
 import numpy as np
 
+from labeltools._records import overridden
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, UInt8Array
 from labeltools.arena import CameraSpec
 from labeltools.errors import InputError, ParameterError
@@ -45,13 +46,16 @@ from labeltools.rig.board import (
     parse_board,
     write_board_sheet,
 )
+from labeltools.rig.options import MIN_VIEWS, CalibrateOptions, CalibrateParams
 
 __all__ = [
     "CAMERA_SUFFIXES",
+    "MIN_VIEWS",
     "BoardDetector",
     "BoardSheet",
     "BoardSheetReport",
     "BoardSpec",
+    "CalibrateOptions",
     "Calibration",
     "CalibrationReport",
     "Detection",
@@ -82,8 +86,6 @@ CAMERA_SUFFIXES = (".yaml", ".yml", ".xml", ".json")
 GENERATOR = "labeltools calibrate"
 COVERAGE_CELLS = (8, 6)
 """Coverage grid (columns, rows) over the image."""
-MIN_VIEWS = 4
-"""Fewer views with the board than this cannot constrain nine unknowns well."""
 MAX_CANDIDATES = 300
 """Frames of a video looked at (evenly spaced): more only repeat neighbouring views."""
 
@@ -285,7 +287,7 @@ def select_views(
     scan: Scan,
     board: BoardSpec,
     *,
-    max_views: int = 40,
+    max_views: int = CalibrateOptions.max_views,
     blur_ratio: float = 0.5,
 ) -> IntArray:
     """Indices into ``scan`` of the views to calibrate with (sorted).
@@ -361,7 +363,7 @@ def calibrate_views(
     image_size: tuple[int, int],
     board: BoardSpec,
     *,
-    fix_k3: bool = False,
+    fix_k3: bool = CalibrateOptions.fix_k3,
 ) -> Calibration:
     """``cv2.calibrateCamera`` on the views (plumb_bob; k3 held at 0 with ``fix_k3``).
 
@@ -420,9 +422,9 @@ def check_calibration(
     cal: Calibration,
     names: Sequence[str],
     *,
-    min_coverage: float = 0.4,
-    max_rms: float = 0.5,
-    force: bool = False,
+    min_coverage: float = CalibrateOptions.min_coverage,
+    max_rms: float = CalibrateOptions.max_rms,
+    force: bool = CalibrateOptions.force,
 ) -> tuple[str, ...]:
     """Warnings about ``cal`` (``names`` name its views); poor coverage is refused.
 
@@ -649,25 +651,20 @@ def calibrate(
     board: str | BoardSpec,
     out: PathLike,
     *,
-    max_views: int = 40,
-    fix_k3: bool = False,
-    min_coverage: float = 0.4,
-    max_rms: float = 0.5,
-    force: bool = False,
+    options: CalibrateOptions | None = None,
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
+    **overrides: Unpack[CalibrateParams],
 ) -> tuple[Path, CalibrationReport]:
     """Calibrate the camera that took ``source`` (a folder of images or a video) and write
     the camera file ``out`` (``.yaml``, ``.yml``, ``.xml`` or ``.json``).
 
     Args:
         board: a board spec (:func:`parse_board`) or a parsed one.
-        max_views: most views calibrated with (see :func:`select_views`).
-        fix_k3: hold k3 at 0 (for mild lenses, where k3 only fits noise).
-        min_coverage: refuse when corners were seen in fewer of the image's 8 x 6 cells.
-        max_rms: warn above this reprojection RMS (px).
-        force: write even when the coverage is too low (it is then a warning).
+        options: see :class:`~labeltools.rig.options.CalibrateOptions` (default: its
+            defaults): ``max_views``, ``fix_k3``, ``min_coverage``, ``max_rms``, ``force``.
         progress: called with 1 per frame read.
+        **overrides: single fields of ``options`` by name, replacing those of ``options``.
 
     Raises:
         ParameterError: a bad board spec, suffix or option value.
@@ -677,12 +674,7 @@ def calibrate(
     spec = parse_board(board) if isinstance(board, str) else board
     final = Path(out)
     _check_suffix(final)
-    if not 0.0 <= min_coverage <= 1.0:
-        raise ParameterError(f"min_coverage={min_coverage} must be a fraction from 0 to 1")
-    if not (math.isfinite(max_rms) and max_rms > 0):
-        raise ParameterError(f"max_rms={max_rms} must be a positive number of pixels")
-    if max_views < MIN_VIEWS:
-        raise ParameterError(f"max_views={max_views} must be at least {MIN_VIEWS}")
+    opts = overridden(CalibrateOptions, options, overrides)
     check_camera_output(final, overwrite=overwrite, inputs=[source])  # refuse before the work
     scan = scan_frames(source, spec, progress=progress)
     n_found = sum(d is not None for d in scan.detections)
@@ -697,12 +689,12 @@ def calibrate(
             f"looked at in {source}; calibration needs at least {MIN_VIEWS}: check the board "
             f"spec ({counted}) against the print, and that the board is in view and sharp"
         )
-    chosen = select_views(scan, spec, max_views=max_views)
+    chosen = select_views(scan, spec, max_views=opts.max_views)
     views = [d for d in (scan.detections[i] for i in chosen) if d is not None]
     names = tuple(scan.names[i] for i in chosen)
-    cal = calibrate_views(views, scan.image_size, spec, fix_k3=fix_k3)
+    cal = calibrate_views(views, scan.image_size, spec, fix_k3=opts.fix_k3)
     warnings = check_calibration(
-        cal, names, min_coverage=min_coverage, max_rms=max_rms, force=force
+        cal, names, min_coverage=opts.min_coverage, max_rms=opts.max_rms, force=opts.force
     )
     for w in warnings:
         log.info("calibrate: %s", w)

@@ -25,6 +25,13 @@ from xml.sax.saxutils import escape, quoteattr
 from labeltools._typing import PathLike, UInt8Array
 from labeltools.arena import ArenaSpec
 from labeltools.errors import ParameterError
+from labeltools.rig.options import (
+    DEFAULT_PAGE,
+    DEFAULT_QUIET_ZONE,
+    PAGE_SIZES_MM,
+    PageName,
+    check_page,
+)
 
 __all__ = [
     "PAGE_SIZES_MM",
@@ -46,10 +53,6 @@ __all__ = [
 ]
 
 Role: TypeAlias = Literal["anchor", "robot"]
-PageName: TypeAlias = Literal["a4", "letter"]
-
-#: Paper sizes (width, height) in millimetres, portrait.
-PAGE_SIZES_MM: dict[str, tuple[float, float]] = {"a4": (210.0, 297.0), "letter": (215.9, 279.4)}
 _PAGE_TITLES = {"a4": "A4", "letter": "Letter"}
 
 MARGIN_MM = 10.0
@@ -215,8 +218,8 @@ class _Shelf:
 def layout_sheets(
     markers: Sequence[SheetMarker],
     *,
-    page: PageName = "a4",
-    quiet_zone: float = 1.0,
+    page: PageName = DEFAULT_PAGE,
+    quiet_zone: float = DEFAULT_QUIET_ZONE,
     title: str = "",
 ) -> SheetLayout:
     """Place ``markers`` in rows on pages, tallest first, each where it first fits.
@@ -233,8 +236,7 @@ def layout_sheets(
         ParameterError: an unknown page, a negative or non-finite quiet zone, no markers,
             or a marker that does not fit the printable area (naming it and what would fit).
     """
-    if page not in PAGE_SIZES_MM:
-        raise ParameterError(f"page={page!r} is not a known page size; use one of a4, letter")
+    check_page(page)
     if not math.isfinite(quiet_zone) or quiet_zone < 0:
         raise ParameterError(f"quiet_zone={quiet_zone} must be a finite number of cells >= 0")
     if not markers:
@@ -619,8 +621,8 @@ def write_marker_sheets(
     arena: PathLike | ArenaSpec,
     out: PathLike,
     *,
-    page: PageName = "a4",
-    quiet_zone: float = 1.0,
+    page: PageName = DEFAULT_PAGE,
+    quiet_zone: float = DEFAULT_QUIET_ZONE,
     overwrite: bool = False,
 ) -> tuple[Path, MarkerSheetsReport]:
     """Write print-ready sheets of every marker of ``arena`` to the folder ``out``.
