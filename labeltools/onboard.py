@@ -40,10 +40,11 @@ from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
 
+from labeltools._records import overridden
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, Units
 from labeltools.camera import OnboardCamera, resolve_camera
 from labeltools.errors import InputError, ParameterError
@@ -66,6 +67,7 @@ __all__ = [
     "OnboardFrames",
     "PreparedSync",
     "SyncOptions",
+    "SyncParams",
     "SyncReport",
     "default_sequence",
     "prepare_sync",
@@ -221,21 +223,28 @@ class SyncOptions:
             )
 
 
+class SyncParams(TypedDict, total=False):
+    """The fields of :class:`SyncOptions`, as single keywords of :func:`sync_frames`."""
+
+    offset_ms: float
+    max_gap_ms: float
+    sequence: str | None
+    units: Units | None
+    skip_bad_images: bool
+    robot: int | None
+
+
 def sync_frames(
     frames_src: PathLike | OnboardFrames,
     poses: pd.DataFrame | PathLike,
     out: PathLike,
     *,
-    offset_ms: float = SyncOptions.offset_ms,
-    max_gap_ms: float = SyncOptions.max_gap_ms,
+    options: SyncOptions | None = None,
     times: PathLike | None = None,
-    sequence: str | None = SyncOptions.sequence,
-    units: Units | None = SyncOptions.units,
-    skip_bad_images: bool = SyncOptions.skip_bad_images,
-    robot: int | None = SyncOptions.robot,
     onboard_camera: OnboardCamera | PathLike | None = None,
     overwrite: bool = False,
     progress: ProgressFn | None = None,
+    **overrides: Unpack[SyncParams],
 ) -> tuple[Path, SyncReport]:
     """Label onboard frames with interpolated overhead poses and write a dataset.
 
@@ -245,13 +254,15 @@ def sync_frames(
         poses: a poses DataFrame (e.g. from :func:`~labeltools.tracking.track_video`) or
             the path of a poses Parquet file.
         out: the dataset directory to write (must not exist unless ``overwrite``).
-        offset_ms, max_gap_ms, sequence, units, skip_bad_images, robot: see
-            :class:`SyncOptions`.
+        options: see :class:`SyncOptions` (default: its defaults): ``offset_ms``,
+            ``max_gap_ms``, ``sequence``, ``units``, ``skip_bad_images``, ``robot``.
         times: per-frame stamps CSV when ``frames_src`` is a video.
         onboard_camera: the onboard camera (intrinsics and mount on the robot) for the
             card, or the path of a camera file (:func:`~labeltools.camera.read_onboard_camera`).
         overwrite: replace an existing dataset at ``out``.
         progress: called with the number of frames written since its last call.
+        **overrides: single fields of ``options`` by name, replacing those of ``options``
+            (``sync_frames(src, poses, out, offset_ms=40)``).
 
     Returns:
         The dataset path and a :class:`SyncReport`.
@@ -262,14 +273,7 @@ def sync_frames(
             poses of several robots without ``robot``, or without that robot.
         ParameterError: ``offset_ms`` or ``max_gap_ms`` not finite or out of range.
     """
-    opts = SyncOptions(
-        offset_ms=offset_ms,
-        max_gap_ms=max_gap_ms,
-        sequence=sequence,
-        units=units,
-        skip_bad_images=skip_bad_images,
-        robot=robot,
-    )
+    opts = overridden(SyncOptions, options, overrides)
     job = prepare_sync(frames_src, poses, times=times, opts=opts, onboard_camera=onboard_camera)
     report = _write_dataset(out, job, overwrite=overwrite, progress=progress)
     return Path(out), report

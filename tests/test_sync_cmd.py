@@ -14,7 +14,7 @@ import pytest
 
 from labeltools.dataset import read_dataset, read_table
 from labeltools.errors import InputError
-from labeltools.onboard import read_onboard, sync_frames
+from labeltools.onboard import SyncOptions, read_onboard, sync_frames
 from tests.factories.cli import run_cli as run
 
 SEED = 7302
@@ -152,6 +152,27 @@ def test_unlabelled_frames_are_counted_by_reason(session: Path, tmp_path: Path) 
         session / "onboard", interp, tmp_path / "ds2", offset_ms=OFFSET_MS, max_gap_ms=100
     )
     assert rep2.n_labelled == rep.n_labelled
+
+
+def test_options_record_and_single_keywords_agree(session: Path, tmp_path: Path) -> None:
+    poses = session / "poses.parquet"
+    _, by_keyword = sync_frames(
+        session / "onboard", poses, tmp_path / "a", offset_ms=OFFSET_MS, max_gap_ms=100
+    )
+    record = SyncOptions(offset_ms=OFFSET_MS, max_gap_ms=100)
+    _, by_record = sync_frames(session / "onboard", poses, tmp_path / "b", options=record)
+    # A keyword replaces the record's field.
+    base = SyncOptions(offset_ms=0.0, max_gap_ms=100)
+    _, mixed = sync_frames(
+        session / "onboard", poses, tmp_path / "c", options=base, offset_ms=OFFSET_MS
+    )
+    assert by_keyword.to_json() == by_record.to_json() == mixed.to_json()
+    frames = [read_dataset(tmp_path / d).frames for d in "abc"]
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+    pd.testing.assert_frame_equal(frames[0], frames[2])
+    with pytest.raises(TypeError, match="offset"):
+        sync_frames(session / "onboard", poses, tmp_path / "d", offset=5)  # type: ignore[call-arg]
+    assert not (tmp_path / "d").exists()
 
 
 def test_no_frame_can_be_labelled(session: Path, tmp_path: Path) -> None:
