@@ -23,6 +23,7 @@ exact and needs no focal length, a homography alone.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Mapping
@@ -402,14 +403,8 @@ def fit_camera_from_anchors(
             break
         dropped.append(ids.pop(k))
         model, per = m_k, per_k
-    return CameraModel(
-        camera_matrix=model.camera_matrix,
-        dist_coeffs=model.dist_coeffs,
-        rvec=model.rvec,
-        tvec=model.tvec,
-        image_size=image_size,
-        focal_estimated=model.focal_estimated,
-        reproj_err_px=model.reproj_err_px,
+    return dataclasses.replace(
+        model,
         anchor_err_px={i: float(e) for i, e in zip(ids, per, strict=True)},
         dropped_anchors=tuple(dropped),
     )
