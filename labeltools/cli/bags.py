@@ -49,6 +49,8 @@ if TYPE_CHECKING:
 
 #: The library's defaults, which the options show and use.
 _MATCH = MatchOptions()
+#: An option whose default is the MatchOptions field it sets.
+_match_option = partial(field_option, _MATCH)
 
 
 def _tf_source(tf_frames: str | None) -> str:
@@ -325,9 +327,7 @@ def _ms_option(
 ) -> Callable[[F], F]:
     """``--max-X-ms``: MatchOptions' ``max_X_ns`` in milliseconds, converted by ``to_ns``."""
     field = flag.removeprefix("--").removesuffix("-ms").replace("-", "_") + "_ns"
-    return field_option(
-        _MATCH, flag, field, type=type, convert=_ns_to_ms, callback=to_ns, help=help
-    )
+    return _match_option(flag, field, type=type, convert=_ns_to_ms, callback=to_ns, help=help)
 
 
 #: Largest --age-penalty: ROS uses 0.1; far beyond 1e6 the pairing no longer changes, and
@@ -348,14 +348,12 @@ MAX_AGE_PENALTY = 1e6
     "(required unless every --manifest row gives pose_topic).",
 )
 @manifest_option
-@field_option(
-    _MATCH,
+@_match_option(
     "--mode",
     type=click.Choice(MATCH_MODES),
     help="approx: ApproximateTime pairs; interpolate: the pose at each image stamp.",
 )
-@field_option(
-    _MATCH,
+@_match_option(
     "--age-penalty",
     type=finite(min=0, max=MAX_AGE_PENALTY),
     help="ApproximateTime age penalty.",
@@ -366,15 +364,13 @@ MAX_AGE_PENALTY = 1e6
     to_ns=_interval_ns,
     help="approx: largest image-pose stamp difference of a pair ('inf' for no limit).",
 )
-@field_option(
-    _MATCH,
+@_match_option(
     "--queue-size",
     type=click.IntRange(min=1),
     show_default=False,
     help="ApproximateTime queue size.",
 )
-@field_option(
-    _MATCH,
+@_match_option(
     "--flush",
     is_flag=True,
     help="approx: also emit the sets a final flush gives.",

@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from labeltools.cli._common import (
+    field_option,
     finite,
     output_option,
     overwrite_option,
@@ -15,6 +16,7 @@ from labeltools.cli._common import (
     quiet_ffmpeg,
     report_done,
 )
+from labeltools.rig.options import CalibrateOptions
 
 
 @click.command("calibrate")
@@ -28,27 +30,24 @@ from labeltools.cli._common import (
 )
 @output_option("Camera file to write: .yaml, .yml, .xml or .json (must not exist unless "
                "--overwrite).")  # fmt: skip
-@click.option(
+@field_option(
+    CalibrateOptions,
     "--max-views",
     type=click.IntRange(4, 500),
-    default=40,
-    show_default=True,
     help="Most views to calibrate with: the sharpest that differ most in board position, "
     "size and tilt.",
 )
 @click.option("--fix-k3", is_flag=True, help="Hold k3 at 0 (mild lenses: k3 only fits noise).")
-@click.option(
+@field_option(
+    CalibrateOptions,
     "--min-coverage",
     type=finite(0, 1),
-    default=0.4,
-    show_default=True,
     help="Refuse when the corners were seen in fewer of the image's 8 x 6 cells.",
 )
-@click.option(
+@field_option(
+    CalibrateOptions,
     "--max-rms",
     type=finite(0, min_open=True),
-    default=0.5,
-    show_default=True,
     help="Warn above this reprojection RMS (px).",
 )
 @click.option("--force", is_flag=True, help="Write the file even when the coverage is too low.")

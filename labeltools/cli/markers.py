@@ -12,6 +12,7 @@ from labeltools.cli._common import (
     overwrite_option,
     report_done,
 )
+from labeltools.rig.options import DEFAULT_PAGE, DEFAULT_QUIET_ZONE, PAGE_SIZES_MM
 
 
 @click.command("markers")
@@ -24,11 +25,13 @@ from labeltools.cli._common import (
     "(board.pdf and board.svg, exact size).",
 )
 @output_option("Folder for the sheets (must not exist unless --overwrite).")
-@choice_option("--page", choices=["a4", "letter"], default="a4", help="Paper size (portrait).")
+@choice_option(
+    "--page", choices=list(PAGE_SIZES_MM), default=DEFAULT_PAGE, help="Paper size (portrait)."
+)
 @click.option(
     "--quiet-zone",
     type=finite(0, 10),
-    default=1.0,
+    default=DEFAULT_QUIET_ZONE,
     show_default=True,
     help="White border around each marker, in cells (a cell is the side / (bits + 2)).",
 )

@@ -3,12 +3,16 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import click
 
 from labeltools.cli._common import field_option, finite, overwrite_option, progress, report_done
 from labeltools.rig.plan import PlanOptions
+
+#: An option whose default is the PlanOptions field it sets (the dataclass's own default).
+_plan_option = partial(field_option, PlanOptions)
 
 
 class _Pair(click.ParamType[tuple[int, int], Any]):
@@ -66,30 +70,26 @@ def _pair_text(v: tuple[int, int]) -> str:
     default=None,
     help="Horizontal field of view, degrees (instead of --focal).",
 )
-@field_option(
-    PlanOptions,
+@_plan_option(
     "--azimuth",
     "azimuth_deg",
     type=finite(-360, 360),
     help="Direction the camera looks in, degrees from world +x (90: from the y = min side).",
 )
-@field_option(PlanOptions, "--fps", type=finite(0, 240, min_open=True))
-@field_option(
-    PlanOptions,
+@_plan_option("--fps", type=finite(0, 240, min_open=True))
+@_plan_option(
     "--seconds",
     type=finite(0, 600, min_open=True),
     help="Length of the simulated video (the robot sweeps the arena once).",
 )
-@field_option(PlanOptions, "--seed", type=click.IntRange(min=0))
-@field_option(
-    PlanOptions,
+@_plan_option("--seed", type=click.IntRange(min=0))
+@_plan_option(
     "--grid",
     type=_Pair(),
     convert=_pair_text,
     help="Cells across x and y of the error map.",
 )
-@field_option(
-    PlanOptions,
+@_plan_option(
     "--target-mm",
     type=finite(0, min_open=True),
     help="Position error (95th percentile) to achieve, mm, whatever the arena's units.",

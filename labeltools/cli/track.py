@@ -35,12 +35,13 @@ from labeltools.tracking.config import TrackConfig
 
 #: The library's defaults, shown by --help (options are named as TrackConfig's fields).
 _DEFAULT = TrackConfig()
+#: An option whose default is the TrackConfig field it sets.
+_track_option = partial(field_option, _DEFAULT)
 
 
 def _rate_limit(flag: str, field: str, what: str) -> Callable[[F], F]:
     """The TrackConfig ``field``: the fastest motion (``what``) a detection may imply."""
-    return field_option(
-        _DEFAULT,
+    return _track_option(
         flag,
         field,
         type=finite(min=0, min_open=True),
@@ -66,8 +67,7 @@ def _rate_limit(flag: str, field: str, what: str) -> Callable[[F], F]:
     help="CSV frame,timestamp_ns with one row per frame [default: the video's "
     "presentation times, or the ns stamps in image names].",
 )
-@field_option(
-    _DEFAULT,
+@_track_option(
     "--max-gap-ms",
     type=milliseconds(min=0),
     help="Interpolate gaps between tracked frames up to this long (marked 'interpolated'); "
@@ -75,8 +75,7 @@ def _rate_limit(flag: str, field: str, what: str) -> Callable[[F], F]:
 )
 @_rate_limit("--max-speed", "max_speed_m_s", "robot (m/s)")
 @_rate_limit("--max-yaw-rate", "max_yaw_rate_deg_s", "turn (deg/s)")
-@field_option(
-    _DEFAULT,
+@_track_option(
     "--calib-frames",
     type=click.IntRange(min=1),
     help="Frames of anchor detections the static camera is fitted to.",
@@ -146,9 +145,16 @@ def aruco_track(
     from labeltools.tracking.track import track_video
 
     items = recordings_of(videos, manifest, written_later=("poses",))  # sync's columns
+    # One config for both paths; the flags' types already hold TrackConfig's bounds.
+    config = options_of(TrackConfig, params, roi=not no_roi)
     if len(items) > 1 or manifest is not None:
-        _track_many(items, arena=arena, camera=camera, times=times, no_roi=no_roi,
-                    output=output, overwrite=overwrite, params=params)  # fmt: skip
+        if times is not None:
+            raise click.UsageError(
+                "--times names one video's frame times: with several videos give each its "
+                "times file in a --manifest (column times)"
+            )
+        _track_many(items, arena=arena, camera=camera, config=config, output=output,
+                    overwrite=overwrite, params=params)  # fmt: skip
         return
     refuse_batch_flags(
         params, "is for several videos (or --manifest); one video is tracked in this process"
@@ -163,7 +169,6 @@ def aruco_track(
     inputs = [p for p in (video, arena, camera, times) if p is not None]
     # Fail before the long run, not after it.
     check_output(output, overwrite=overwrite, inputs=inputs, kind="poses")
-    config = options_of(TrackConfig, params, roi=not no_roi)
     # The report carries the tracking's warnings; the frame reader logs its own (a video
     # shorter than its header says), shown as notes too.
     with (
@@ -182,22 +187,16 @@ def _track_many(
     *,
     arena: str | None,
     camera: str | None,
-    times: str | None,
-    no_roi: bool,
+    config: TrackConfig,
     output: str,
     overwrite: bool,
     params: dict[str, Any],
 ) -> None:
-    """Several sessions: one poses file each in the folder ``output``."""
+    """Several sessions, each with its own times: one poses file each in the folder ``output``."""
     from labeltools._io import check_output
     from labeltools.tracking.frames import frame_count_hint
     from labeltools.tracking.many import sessions_of, track_many
 
-    if times is not None:
-        raise click.UsageError(
-            "--times names one video's frame times: with several videos give each its times "
-            "file in a --manifest (column times)"
-        )
     batch = batch_from(params)
     shard = shard_of(params)
     if shard is not None:
@@ -205,7 +204,6 @@ def _track_many(
     sessions = sessions_of(items, arena=arena, camera=camera)
     inputs = [p for s in sessions for p in (s.video, s.arena, s.camera, s.times) if p is not None]
     check_output(output, overwrite=overwrite, inputs=inputs, kind="tracks")
-    config = options_of(TrackConfig, params, roi=not no_roi)
     hints = [frame_count_hint(s.video) for s in sessions]
     total = None if None in hints else sum(h for h in hints if h is not None)
     step = partial(track_many, sessions, output, config=config, batch=batch, overwrite=overwrite)

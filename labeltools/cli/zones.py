@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import click
@@ -19,6 +20,8 @@ from labeltools.zones import DEFAULT_FEATURES, ZoneOptions
 
 #: The command's defaults are the library's (one place to change them).
 _DEFAULTS = ZoneOptions()
+#: An option whose default is the ZoneOptions field it sets.
+_zone_option = partial(field_option, _DEFAULTS)
 
 
 def _check_k_min(ctx: click.Context, param: click.Parameter, value: int) -> int:
@@ -51,14 +54,13 @@ def _parse_rooms(value: str) -> list[str] | None:
     "splitting the visited floor at its narrow passages (doors), then zone each "
     "(docs/zones.md).",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--k-min",
     type=int,
     callback=_check_k_min,
     help="Fewest zones tried per room (>= 2).",
 )
-@field_option(_DEFAULTS, "--k-max", type=int, help="Most zones tried per room (>= --k-min).")
+@_zone_option("--k-max", type=int, help="Most zones tried per room (>= --k-min).")
 @choice_option(
     "--axis",
     choices=["none", "auto", "x", "y"],
@@ -72,48 +74,41 @@ def _parse_rooms(value: str) -> list[str] | None:
     default=DEFAULT_FEATURES,
     help="Cluster on position, or on position and heading.",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--neighbors",
     field="n_neighbors",
     type=click.IntRange(min=1),
     help="Neighbours per landmark cell in the affinity graph.",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--sample",
     type=click.IntRange(min=2),
     help="Frames the silhouette is scored on (seeded, the same for every k).",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--seed",
     type=int,
     help="Seed of k-means, the eigen-solver start vector and the sample.",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--cell",
     type=finite(min=0, min_open=True),
     show_default=False,
     help="Side of the landmark grid the clustering runs on, in the dataset's unit "
     "[default: 0.15 m, i.e. 150 in a dataset in mm] (thin --cell is its density cell, not this).",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--yaw-scale",
     type=finite(min=0, min_open=True),
     show_default=False,
     help="With --features xyyaw: length one radian of heading counts as [default: 1 m].",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--max-representatives",
     type=click.IntRange(min=2),
     help="Cap on landmark cells per room (larger cells are used above it).",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--prefer-fewer",
     type=finite(min=0),
     show_default=False,
@@ -121,8 +116,7 @@ def _parse_rooms(value: str) -> list[str] | None:
     help="Choose the fewest zones whose silhouette is within EPS of the best "
     "(silhouette curves of plain rooms are often flat).",
 )
-@field_option(
-    _DEFAULTS,
+@_zone_option(
     "--min-zone-frames",
     type=click.IntRange(min=0),
     help="Only choose a k whose every zone has at least this many frames.",
