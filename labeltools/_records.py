@@ -3,16 +3,17 @@ replaced.
 
 Reports and specs list their JSON keys once, as a string of names, instead of one
 ``"name": self.name`` line per key. A step's options record is its defaults, or the record
-given, with the single fields a caller names put over it (:func:`overridden`).
+given, with the single fields a caller names put over it (:func:`overridden`), once the
+names are known to be ones the step takes (:func:`check_keywords`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any, TypeVar
 
-__all__ = ["attrs", "overridden"]
+__all__ = ["attrs", "check_keywords", "overridden"]
 
 _R = TypeVar("_R")
 
@@ -33,3 +34,17 @@ def overridden(kind: type[_R], options: _R | None, fields: Mapping[str, Any]) ->
     if not fields:
         return options
     return dataclasses.replace(options, **fields)  # type: ignore[type-var]
+
+
+def check_keywords(step: str, given: Collection[str], takes: Collection[str]) -> None:
+    """Refuse a keyword in ``given`` that ``step`` does not take, as Python would.
+
+    Raises:
+        TypeError: naming the first such keyword and every one that ``step`` takes.
+    """
+    unknown = sorted(set(given) - set(takes))
+    if unknown:
+        raise TypeError(
+            f"{step}() got an unexpected keyword argument {unknown[0]!r}; it takes "
+            f"{', '.join(sorted(takes))}"
+        )

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import math
 import subprocess
@@ -24,6 +23,7 @@ from labeltools.importers import (
     ColdOptions,
     ImportReport,
     SevenScenesOptions,
+    WriteOptions,
     import_7scenes,
     import_cambridge,
     import_cold,
@@ -47,17 +47,42 @@ OPTIONS: list[tuple[type[Any], Callable[..., Any], Callable[..., Any]]] = [
 
 
 @pytest.mark.parametrize(("options", "parse", "write"), OPTIONS)
-def test_signature_defaults_are_the_options_defaults(
-    options: type[Any], parse: Callable[..., Any], write: Callable[..., Any]
+def test_the_keywords_are_the_options_fields(
+    options: type[Any], parse: Callable[..., Any], write: Callable[..., Any], tmp_path: Path
 ) -> None:
-    defaults = {f.name: f.default for f in dataclasses.fields(options)}
-    for fn in (parse, write):
-        params = inspect.signature(fn).parameters
-        for name, default in defaults.items():
-            if name in params:
-                assert params[name].default == default, (fn.__name__, name)
-    written = inspect.signature(write).parameters
-    assert set(defaults) <= set(written), "every option is a parameter of the import step"
+    fields = {f.name for f in dataclasses.fields(options)}
+    writes = {f.name for f in dataclasses.fields(WriteOptions)}
+    # odometry is an option of import_cold only; the write keywords are the import's.
+    for fn, args, takes in (
+        (parse, (tmp_path,), fields - {"odometry"}),
+        (write, (tmp_path, tmp_path / "out"), fields | writes),
+    ):
+        with pytest.raises(TypeError) as refused:
+            fn(*args, bogus=1)  # refused before anything is read
+        assert str(refused.value) == (
+            f"{fn.__name__}() got an unexpected keyword argument 'bogus'; "
+            f"it takes {', '.join(sorted(takes))}"
+        )
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_options_object_and_keywords_combine(tmp_path: Path) -> None:
+    q = (1.0, 0.0, 0.0, 0.0)
+    far = cambridge_line("seq1/b.png", (1e6, 2, 3), q)
+    scene = make_cambridge_scene(tmp_path, train=[cambridge_line("seq1/a.png", (1, 2, 3), q), far])
+    base = CambridgeOptions(max_abs_position=50)
+    assert len(parse_cambridge(scene, base)[0]) == 1
+    assert len(parse_cambridge(scene, base, keep_absurd=True)[0]) == 2
+    out = import_cambridge(scene, tmp_path / "camb", base, keep_absurd=True, name="kings")
+    assert _card_parameters(out) == {
+        "scenedir": str(scene),
+        **dataclasses.asdict(dataclasses.replace(base, keep_absurd=True)),
+    }  # the write keywords (name) are not options: the card's name says it
+    assert json.loads((out / "dataset.json").read_text())["name"] == "kings"
+    with pytest.raises(ParameterError, match="max_abs_position must be a positive finite"):
+        parse_cambridge(scene, base, max_abs_position=0.0)
+    with pytest.raises(TypeError, match="takes options as a CambridgeOptions, not a ColdOptions"):
+        parse_cambridge(scene, ColdOptions())  # type: ignore[arg-type]
 
 
 def test_options_are_checked_once_when_made() -> None:

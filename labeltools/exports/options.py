@@ -15,7 +15,7 @@ from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias, TypedDict, TypeVar
 
-from labeltools._records import overridden
+from labeltools._records import check_keywords, overridden
 from labeltools.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -190,12 +190,7 @@ def resolve_options(
         TypeError: a keyword ``exporter`` does not take (the message names those it does).
         ParameterError: a value the options refuse.
     """
-    unknown = sorted(set(overrides) - set(takes))
-    if unknown:
-        raise TypeError(
-            f"{exporter}() got an unexpected keyword argument {unknown[0]!r}; it takes "
-            f"{', '.join(sorted(takes))}"
-        )
+    check_keywords(exporter, overrides, takes)
     if isinstance(options, kind):
         return overridden(kind, options, overrides)
     names = {f.name for f in dataclasses.fields(kind)}

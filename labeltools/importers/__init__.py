@@ -2,8 +2,10 @@
 
 Each importer has a pure parse function (reads the tree, writes nothing) returning a
 frames DataFrame and an :class:`ImportReport`, and an ``import_*`` step that writes a new
-dataset directory and returns its path; its options are one frozen record each
-(:class:`ColdOptions`, ...), recorded in the card:
+dataset directory and returns its path. Their options are one frozen record each
+(:class:`ColdOptions`, ...), given as an object, as keywords, or both, and recorded in the
+card; each ``import_*`` also takes the keywords of :class:`WriteOptions` (the card's name,
+``overwrite``, ``on_report``, ``image_roots``):
 
 =============  =========================  ============================  ================
 dataset        parse                      import                        ``pose_source``
@@ -22,7 +24,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from labeltools._lazy import LazyExports
-from labeltools.importers._options import CambridgeOptions, ColdOptions, SevenScenesOptions
+from labeltools.importers._options import (
+    CambridgeOptions,
+    ColdOptions,
+    SevenScenesOptions,
+    WriteOptions,
+)
 from labeltools.importers._report import BadLine, ImportReport
 
 if TYPE_CHECKING:
@@ -36,6 +43,7 @@ __all__ = [
     "ColdOptions",
     "ImportReport",
     "SevenScenesOptions",
+    "WriteOptions",
     "import_7scenes",
     "import_cambridge",
     "import_cold",

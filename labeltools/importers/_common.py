@@ -28,7 +28,8 @@ import pyarrow.compute as pc
 
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
-from labeltools.importers._report import MAX_EXAMPLES, BadLine, ImportReport, ReportHook, quote
+from labeltools.importers._options import CambridgeOptions, SevenScenesOptions, WriteOptions
+from labeltools.importers._report import MAX_EXAMPLES, BadLine, ImportReport, quote
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -470,7 +471,7 @@ def scene_report(
 def scene_step(
     scenedir: PathLike,
     report: ImportReport,
-    opts: Any,
+    opts: CambridgeOptions | SevenScenesOptions,
     scene: SceneSource,
     *,
     name: str | None,
@@ -501,17 +502,14 @@ def write_import(
     report: ImportReport,
     out: PathLike,
     step: ImportStep,
-    *,
-    overwrite: bool,
-    on_report: ReportHook | None,
-    image_roots: Mapping[str, PathLike] | None = None,
+    write: WriteOptions,
 ) -> Path:
     """The end of every ``import_*``: hand ``report`` to ``on_report``, then write the dataset.
 
-    ``on_report`` sees the report before anything is written. The card gets one Step (the
-    parameters, a fingerprint of each input, the report's JSON), ``units="m"``, and the
-    columns and facts of ``step``. With ``image_roots`` (``{"cold": "/data/COLD"}``) the
-    absolute image paths under a root are stored as ``@NAME/rest`` and the roots go into
+    ``write.on_report`` sees the report before anything is written. The card gets one Step
+    (the parameters, a fingerprint of each input, the report's JSON), ``units="m"``, and the
+    columns and facts of ``step``. With ``write.image_roots`` (``{"cold": "/data/COLD"}``)
+    the absolute image paths under a root are stored as ``@NAME/rest`` and the roots go into
     the card's ``image_roots`` (:mod:`labeltools.image_roots`). Returns ``out``.
     """
     from labeltools.dataset import Card, Step, fingerprint, open_writer, write_table
@@ -519,15 +517,15 @@ def write_import(
 
     card_roots: dict[str, str] = {}
     extra = dict(step.extra)
-    if image_roots:
+    if write.image_roots:
         paths = pa.array(frames["image_path"].astype(str).to_numpy(dtype=object), pa.string())
-        named, card_roots = to_named_paths(paths, image_roots)
+        named, card_roots = to_named_paths(paths, write.image_roots)
         frames = frames.assign(image_path=named.to_pandas())
         extra["image_paths"] = (
             "@NAME/..., relative to the card's image_roots (images are not copied)"
         )
-    if on_report is not None:
-        on_report(report)
+    if write.on_report is not None:
+        write.on_report(report)
     card = Card(
         name=step.name,
         units="m",
@@ -544,7 +542,7 @@ def write_import(
         camera=step.camera,
         image_roots=card_roots,
     )
-    with open_writer(out, overwrite=overwrite, inputs=step.trees) as w:
+    with open_writer(out, overwrite=write.overwrite, inputs=step.trees) as w:
         for file_name, table in step.tables.items():
             write_table(table, w.tmp / file_name, kind="poses")
         w.finish(frames, card)

@@ -28,9 +28,8 @@ import os
 import posixpath
 import re
 from collections import Counter
-from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Unpack
 
 import numpy as np
 import pyarrow as pa
@@ -63,8 +62,15 @@ from labeltools.importers._common import (
     to_float,
     write_import,
 )
-from labeltools.importers._options import DEFAULT_MAX_ABS_POSITION, CambridgeOptions
-from labeltools.importers._report import BadLine, ImportReport, ReportHook, quote
+from labeltools.importers._options import (
+    DEFAULT_MAX_ABS_POSITION,
+    CambridgeImportParams,
+    CambridgeOptions,
+    CambridgeParams,
+    import_options,
+    resolve_options,
+)
+from labeltools.importers._report import BadLine, ImportReport, quote
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -449,22 +455,18 @@ def _parse(root: Path, opts: CambridgeOptions) -> tuple[pd.DataFrame, ImportRepo
 
 def parse_cambridge(
     scenedir: PathLike,
-    *,
-    check_images: bool = False,
-    keep_absurd: bool = False,
-    max_abs_position: float = DEFAULT_MAX_ABS_POSITION,
-    skip_bad_lines: bool = False,
+    options: CambridgeOptions | None = None,
+    **overrides: Unpack[CambridgeParams],
 ) -> tuple[pd.DataFrame, ImportReport]:
     """Parse a Cambridge Landmarks scene directory into a frames table (nothing written).
 
+    Takes ``check_images``, ``keep_absurd``, ``max_abs_position`` and ``skip_bad_lines``,
+    in ``options`` or as keywords: :class:`CambridgeOptions` says what each does.
+
     Args:
         scenedir: the scene directory with ``dataset_train.txt`` and/or ``dataset_test.txt``.
-        check_images: verify every listed image exists (missing ones are an error).
-        keep_absurd: keep frames with absurd positions (flagged ``position_absurd``)
-            instead of excluding them.
-        max_abs_position: a position with any |coordinate| above this (metres), or a
-            non-finite one, is absurd.
-        skip_bad_lines: skip (and report) malformed lines instead of failing.
+        options: the options (default: :class:`CambridgeOptions`' defaults).
+        **overrides: fields of :class:`CambridgeOptions`, put over ``options``.
 
     Returns:
         The frames (frames-schema columns plus ``quat_renormalized`` and
@@ -474,15 +476,13 @@ def parse_cambridge(
         ``positions_absurd_excluded`` / ``positions_absurd_kept``.
 
     Raises:
+        TypeError: a keyword it does not take (the message names those it does).
         InputError: no listing file, a malformed line (unless ``skip_bad_lines``), a path
             that is absolute or climbs out of the scene, or (with ``check_images``) a
             missing image.
         ParameterError: ``max_abs_position`` is not a positive finite number.
     """
-    opts = CambridgeOptions(
-        check_images=check_images, keep_absurd=keep_absurd,
-        max_abs_position=max_abs_position, skip_bad_lines=skip_bad_lines,
-    )  # fmt: skip
+    opts = resolve_options(CambridgeOptions, options, overrides, step="parse_cambridge")
     return _parse(Path(scenedir), opts)
 
 
@@ -496,30 +496,18 @@ def _camera() -> OnboardCamera:
 def import_cambridge(
     scenedir: PathLike,
     out: PathLike,
-    *,
-    check_images: bool = False,
-    keep_absurd: bool = False,
-    max_abs_position: float = DEFAULT_MAX_ABS_POSITION,
-    skip_bad_lines: bool = False,
-    name: str | None = None,
-    overwrite: bool = False,
-    on_report: ReportHook | None = None,
-    image_roots: Mapping[str, PathLike] | None = None,
+    options: CambridgeOptions | None = None,
+    **keywords: Unpack[CambridgeImportParams],
 ) -> Path:
     """Import a Cambridge Landmarks scene into a new dataset at ``out``; return its path.
 
-    Parameters are those of :func:`parse_cambridge`, plus ``name`` (the card's name),
-    ``overwrite`` and ``on_report`` (called with the :class:`ImportReport` before writing).
-    ``image_path`` values are absolute paths into the scene directory (images are not copied),
-    or, with ``image_roots`` (``{"cambridge": "/data/Cambridge"}``), ``@NAME/...`` paths
-    relative to a named root (:mod:`labeltools.image_roots`).
+    Takes the options of :func:`parse_cambridge`, in ``options`` or as keywords, and the
+    keywords of :class:`~labeltools.importers.WriteOptions` (``name``, ``overwrite``,
+    ``on_report``, ``image_roots``). ``image_path`` values are absolute paths into the scene
+    directory (images are not copied), or, with ``image_roots``
+    (``{"cambridge": "/data/Cambridge"}``), ``@NAME/...`` paths relative to a named root.
     """
-    opts = CambridgeOptions(
-        check_images=check_images, keep_absurd=keep_absurd,
-        max_abs_position=max_abs_position, skip_bad_lines=skip_bad_lines,
-    )  # fmt: skip
+    opts, write = import_options(CambridgeOptions, options, keywords, step="import_cambridge")
     frames, report = _parse(Path(scenedir), opts)
-    step = scene_step(scenedir, report, opts, _SCENE, name=name, camera=_camera())
-    return write_import(
-        frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
-    )
+    step = scene_step(scenedir, report, opts, _SCENE, name=write.name, camera=_camera())
+    return write_import(frames, report, out, step, write)

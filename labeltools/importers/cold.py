@@ -38,9 +38,9 @@ import dataclasses
 import os
 import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Unpack
 
 import numpy as np
 import pyarrow as pa
@@ -82,8 +82,15 @@ from labeltools.importers._common import (
     to_float,
     write_import,
 )
-from labeltools.importers._options import Camera, ColdOptions
-from labeltools.importers._report import BadLine, ImportReport, ReportHook, quote
+from labeltools.importers._options import (
+    Camera,
+    ColdImportParams,
+    ColdOptions,
+    ColdParams,
+    import_options,
+    resolve_options,
+)
+from labeltools.importers._report import BadLine, ImportReport, quote
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -107,6 +114,9 @@ __all__ = [
 ]
 
 POSE_SOURCE = "cold-filename"
+
+# The options parse_cold takes as keywords: all but odometry, which only import_cold reads.
+_PARSED = tuple(f.name for f in dataclasses.fields(ColdOptions) if f.name != "odometry")
 
 _LISTING_RE = rf"^[ \t]*t\d+\.\d+_x{NUMBER}_y{NUMBER}_a{NUMBER}\.[A-Za-z]+[ \t]+[^ \t]+[ \t]*$"
 _NAME_RE = re.compile(rf"^t\d+\.\d+_x{NUMBER}_y{NUMBER}_a{NUMBER}\.[A-Za-z]+$")
@@ -617,29 +627,24 @@ def _parse(
 
 def parse_cold(
     seqdirs: Sequence[PathLike] | PathLike,
+    options: ColdOptions | None = None,
     *,
-    lab: str | None = None,
-    part: str | None = None,
-    camera: Camera = "std",
-    require_images: bool = False,
-    skip_bad_lines: bool = False,
     parallel: ParallelOptions | None = None,
+    **overrides: Unpack[ColdParams],
 ) -> tuple[pd.DataFrame, ImportReport]:
     """Parse one or more COLD sequence directories into a frames table (nothing written).
 
+    Takes ``lab``, ``part``, ``camera``, ``require_images`` and ``skip_bad_lines``, in
+    ``options`` or as keywords: :class:`ColdOptions` says what each does.
+
     Args:
         seqdirs: extracted COLD sequences, each with ``localization/places.lst``.
-        lab: lab name for the ``sequence`` column when the path does not say it (a
-            folder that names no known lab is used as the lab, with a warning).
-        part: ``A`` or ``B`` (or ``partA``/``partB``) when the path does not say it;
-            without it such a sequence's part is null (``<lab>/<seq>``).
-        camera: ``std`` (perspective, ``std_cam/``) or ``omni`` (``omni_cam/``); the
-            listing's image names are looked up in that camera's directory.
-        require_images: make listed images missing on disk an error.
-        skip_bad_lines: skip (and report) malformed lines instead of failing.
+        options: the options (default: :class:`ColdOptions`' defaults; ``odometry`` is
+            not used here).
         parallel: parse the sequences on worker processes or a Dask cluster, one task
             per sequence (:class:`~labeltools._parallel.ParallelOptions`; default: one
             after another in this process). The result is the same wherever they run.
+        **overrides: fields of :class:`ColdOptions` but ``odometry``, put over ``options``.
 
     Returns:
         The frames (frames-schema columns plus ``room_category``, ``room_part``,
@@ -650,15 +655,13 @@ def parse_cold(
         warnings for a lab taken from a folder name and for a sequence without frames.
 
     Raises:
+        TypeError: a keyword it does not take (the message names those it does).
         InputError: a directory is missing or not a COLD sequence, a line is malformed
             (unless ``skip_bad_lines``), a listed image is a link leading out of the tree,
             images are missing with ``require_images``, or there are no frames at all.
         ParameterError: ``camera``, ``lab`` or ``part`` is not valid.
     """
-    opts = ColdOptions(
-        lab=lab, part=part, camera=camera,
-        require_images=require_images, skip_bad_lines=skip_bad_lines,
-    )  # fmt: skip
+    opts = resolve_options(ColdOptions, options, overrides, step="parse_cold", takes=_PARSED)
     frames, report, _ = _parse(_as_paths(seqdirs), opts, parallel)
     return frames, report
 
@@ -669,26 +672,17 @@ def parse_cold(
 def import_cold(
     seqdirs: Sequence[PathLike] | PathLike,
     out: PathLike,
+    options: ColdOptions | None = None,
     *,
-    lab: str | None = None,
-    part: str | None = None,
-    camera: Camera = "std",
-    odometry: bool = False,
-    require_images: bool = False,
-    skip_bad_lines: bool = False,
-    name: str | None = None,
-    overwrite: bool = False,
-    on_report: ReportHook | None = None,
-    image_roots: Mapping[str, PathLike] | None = None,
     parallel: ParallelOptions | None = None,
+    **keywords: Unpack[ColdImportParams],
 ) -> Path:
     """Import COLD sequences into a new dataset at ``out``; return its path.
 
-    Parameters are those of :func:`parse_cold` (``parallel`` included), plus
-    ``odometry`` (also parse each sequence's ``odom_scans/odom.tdf`` into
-    ``odometry.parquet``, a poses table with a ``sequence`` column), ``name`` (the
-    card's name), ``overwrite`` and ``on_report``
-    (called with the :class:`ImportReport` before writing).
+    Takes the options of :func:`parse_cold` (``parallel`` included) and ``odometry``, in
+    ``options`` or as keywords, and the keywords of
+    :class:`~labeltools.importers.WriteOptions` (``name``, ``overwrite``, ``on_report``,
+    ``image_roots``).
 
     ``image_path`` values are absolute paths into the COLD tree (the images are not
     copied); move the tree and the dataset's image paths go stale. With ``image_roots``
@@ -696,16 +690,13 @@ def import_cold(
     (``@cold/...``), and a reader on another machine gives the root's folder there
     (:mod:`labeltools.image_roots`).
     """
-    opts = ColdOptions(
-        lab=lab, part=part, camera=camera, odometry=odometry,
-        require_images=require_images, skip_bad_lines=skip_bad_lines,
-    )  # fmt: skip
+    opts, write = import_options(ColdOptions, options, keywords, step="import_cold")
     dirs = _as_paths(seqdirs)
     frames, report, parsed = _parse(dirs, opts, parallel)
     inputs = [d / "localization" / "places.lst" for d in dirs]
     tables: dict[str, pd.DataFrame] = {}
-    if odometry:
-        odo, report, tdfs = read_odometry(dirs, report, skip_bad_lines=skip_bad_lines)
+    if opts.odometry:
+        odo, report, tdfs = read_odometry(dirs, report, skip_bad_lines=opts.skip_bad_lines)
         inputs += tdfs
         tables[ODOMETRY_NAME] = odo
     extra: dict[str, Any] = {
@@ -714,7 +705,7 @@ def import_cold(
         "image_paths": "absolute, into the imported COLD tree (images are not copied)",
         "pose": "planar robot pose from the image file name; z is null (no height in the "
         "listing); quaternion = rotation by yaw about +z (robot base frame)",
-        "camera": f"{camera}_cam",
+        "camera": f"{opts.camera}_cam",
     }
     unknown = {i.name: i.lab_from_unknown_dir for i in parsed.infos if i.lab_from_unknown_dir}
     if unknown:
@@ -723,7 +714,7 @@ def import_cold(
         extra["tables"] = {ODOMETRY_NAME: "wheel odometry (poses schema) from odom_scans/odom.tdf"}
     step = ImportStep(
         step="import cold",
-        name=name or "COLD " + ", ".join(report.per_sequence),
+        name=write.name or "COLD " + ", ".join(report.per_sequence),
         parameters={"seqdirs": [str(d) for d in dirs], **dataclasses.asdict(opts)},
         inputs=inputs,
         trees=dirs,
@@ -731,6 +722,4 @@ def import_cold(
         extra=extra,
         tables=tables,
     )
-    return write_import(
-        frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
-    )
+    return write_import(frames, report, out, step, write)

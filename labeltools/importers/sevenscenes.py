@@ -17,9 +17,9 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Unpack
 
 import numpy as np
 import pyarrow as pa
@@ -47,8 +47,14 @@ from labeltools.importers._common import (
     to_float,
     write_import,
 )
-from labeltools.importers._options import SevenScenesOptions
-from labeltools.importers._report import BadLine, ImportReport, ReportHook
+from labeltools.importers._options import (
+    SevenScenesImportParams,
+    SevenScenesOptions,
+    SevenScenesParams,
+    import_options,
+    resolve_options,
+)
+from labeltools.importers._report import BadLine, ImportReport
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -432,21 +438,21 @@ def _parse(root: Path, opts: SevenScenesOptions) -> tuple[pd.DataFrame, ImportRe
 
 def parse_7scenes(
     scenedir: PathLike,
-    *,
-    require_images: bool = False,
-    skip_bad_lines: bool = False,
+    options: SevenScenesOptions | None = None,
+    **overrides: Unpack[SevenScenesParams],
 ) -> tuple[pd.DataFrame, ImportReport]:
     """Parse a 7-Scenes scene directory into a frames table (nothing written).
 
     Every ``seq-XX/`` folder on disk is imported; ``split`` comes from ``TrainSplit.txt``
     / ``TestSplit.txt`` (null for a folder in neither file, counted). Sequences listed in a
     split file but absent on disk are counted, not an error (scenes are often extracted
-    partly).
+    partly). Takes ``require_images`` and ``skip_bad_lines``, in ``options`` or as
+    keywords: :class:`SevenScenesOptions` says what each does.
 
     Args:
         scenedir: the scene directory (e.g. ``chess/``).
-        require_images: make a pose without its ``.color.png`` an error.
-        skip_bad_lines: skip (and report) malformed split lines and pose files.
+        options: the options (default: :class:`SevenScenesOptions`' defaults).
+        **overrides: fields of :class:`SevenScenesOptions`, put over ``options``.
 
     Returns:
         The frames (frames-schema columns plus ``image_exists`` and
@@ -455,11 +461,12 @@ def parse_7scenes(
         ``rotations_orthonormalized``, ``sequences_missing``, ``sequences_unsplit``.
 
     Raises:
+        TypeError: a keyword it does not take (the message names those it does).
         InputError: no ``seq-XX`` folder, a malformed split line or pose file (unless
             ``skip_bad_lines``), a sequence in both splits, or missing images with
             ``require_images``.
     """
-    opts = SevenScenesOptions(require_images=require_images, skip_bad_lines=skip_bad_lines)
+    opts = resolve_options(SevenScenesOptions, options, overrides, step="parse_7scenes")
     return _parse(Path(scenedir), opts)
 
 
@@ -483,25 +490,18 @@ def published_camera() -> OnboardCamera:
 def import_7scenes(
     scenedir: PathLike,
     out: PathLike,
-    *,
-    require_images: bool = False,
-    skip_bad_lines: bool = False,
-    name: str | None = None,
-    overwrite: bool = False,
-    on_report: ReportHook | None = None,
-    image_roots: Mapping[str, PathLike] | None = None,
+    options: SevenScenesOptions | None = None,
+    **keywords: Unpack[SevenScenesImportParams],
 ) -> Path:
     """Import a 7-Scenes scene into a new dataset at ``out``; return its path.
 
-    Parameters are those of :func:`parse_7scenes`, plus ``name`` (the card's name),
-    ``overwrite`` and ``on_report`` (called with the :class:`ImportReport` before writing).
-    ``image_path`` values are absolute paths to the ``.color.png`` files (not copied), or,
-    with ``image_roots`` (``{"7scenes": ...}`` is not a name: use e.g. ``{"scenes": ...}``),
-    ``@NAME/...`` paths relative to a named root (:mod:`labeltools.image_roots`).
+    Takes the options of :func:`parse_7scenes`, in ``options`` or as keywords, and the
+    keywords of :class:`~labeltools.importers.WriteOptions` (``name``, ``overwrite``,
+    ``on_report``, ``image_roots``). ``image_path`` values are absolute paths to the
+    ``.color.png`` files (not copied), or, with ``image_roots`` (``{"7scenes": ...}`` is not
+    a name: use e.g. ``{"scenes": ...}``), ``@NAME/...`` paths relative to a named root.
     """
-    opts = SevenScenesOptions(require_images=require_images, skip_bad_lines=skip_bad_lines)
+    opts, write = import_options(SevenScenesOptions, options, keywords, step="import_7scenes")
     frames, report = _parse(Path(scenedir), opts)
-    step = scene_step(scenedir, report, opts, _SCENE, name=name, camera=published_camera())
-    return write_import(
-        frames, report, out, step, overwrite=overwrite, on_report=on_report, image_roots=image_roots
-    )
+    step = scene_step(scenedir, report, opts, _SCENE, name=write.name, camera=published_camera())
+    return write_import(frames, report, out, step, write)
