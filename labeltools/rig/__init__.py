@@ -1,6 +1,5 @@
-"""The physical rig: marker sheets (``markers``), the arena file template (``template``),
-calibration boards (``board``), camera calibration (``calibrate``; its options and the sheets'
-page in ``options``) and the camera-placement planner (``plan``, its report in ``plan_report``).
+"""The physical rig: marker sheets (``markers``), the arena template (``template``), boards
+(``board``), calibration (``calibrate``, ``options``) and the planner (``plan``, ``plan_report``).
 
 Importing this package loads none of its modules (OpenCV only when a function runs).
 """

@@ -1,8 +1,8 @@
 """The options of the rig's steps: camera calibration as one frozen record, validated once,
 and the page and quiet zone of the printed sheets.
 
-Light on purpose (no NumPy or OpenCV), so the CLI takes its defaults from here without
-loading the steps (``labeltools calibrate --help`` imports neither).
+Light on purpose (it imports no NumPy or OpenCV), so the CLI takes its defaults from here
+without loading the steps (``labeltools calibrate --help`` loads no OpenCV).
 """
 
 from __future__ import annotations

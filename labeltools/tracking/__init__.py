@@ -1,6 +1,10 @@
-"""Overhead ArUco tracking: ``track`` (the loop), ``config`` (options, report), ``frames``
-(videos, images, times), ``homography``, ``aruco``, ``kernels``, ``robots`` (per-robot poses),
-``poses`` (files), ``evaluation``.
+"""Overhead ArUco tracking of one video (``track``, its options and report in ``config``) or of
+many (``many``): frames and times, markers, camera fits, refinement, self-checks, poses.
+
+Each concern is one module: ``frames`` (videos, images, times), ``aruco`` (detection),
+``homography`` (camera and plane fits), ``segments`` and ``refine`` (the camera per segment
+between moves), ``selfcheck`` (noise, marker height, camera moves), ``kernels`` and ``robots``
+(gating, gaps, per-robot poses), ``poses`` (files) and ``evaluation`` (error against a truth).
 
 Anchors fix the camera; the robot's marker is mapped through the homography of its own
 plane (not the floor's). OpenCV is imported only when a function is used, so importing
