@@ -38,13 +38,13 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias, TypedDict, Unpack
 
 import numpy as np
 import numpy.typing as npt
 
 from labeltools._codes import ObjArray, dictionary_strings, str_codes, used_codes
-from labeltools._records import attrs
+from labeltools._records import attrs, check_keywords, overridden
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, nearest_in_sequence, pose_arrays
@@ -61,6 +61,8 @@ __all__ = [
     "DEFAULT_TEST",
     "DEFAULT_VAL",
     "SPLIT_ORDER",
+    "Grouping",
+    "GroupingParams",
     "SplitBy",
     "SplitReport",
     "SplitResult",
@@ -410,15 +412,24 @@ def _nearest_other(seq: IntArray, t: IntArray, label: IntArray) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class _Grouping:
-    """How frames are grouped and hashed, shared by splits and folds; validated once."""
+class Grouping:
+    """How frames are grouped and hashed, shared by splits and folds; validated once.
 
-    by: SplitBy
-    block_s: float | None
-    """None: :func:`default_block_s` of the frames (resolved in ``_run``)."""
-    gap_s: float
-    stratify: str | None
-    seed: int
+    The options of :func:`assign_splits`, :func:`assign_folds` and :func:`split_dataset`
+    besides the parts (fractions or folds); the card's ``split`` step records them.
+    """
+
+    by: SplitBy = "block"
+    """``"block"``, ``"sequence"`` or ``"random"`` (single frames: leaks; warned)."""
+    block_s: float | None = None
+    """Block length in seconds for ``by="block"``; None: :func:`default_block_s` of the
+    frames (:data:`BLOCK_RULE`)."""
+    gap_s: float = 0.0
+    """Drop frames within this many seconds of another part (``by="block"``)."""
+    stratify: str | None = None
+    """A column (e.g. ``"room"``) whose values are split separately."""
+    seed: int = 0
+    """The only randomness: which groups land where."""
 
     def __post_init__(self) -> None:
         by, block_s, gap_s, seed = self.by, self.block_s, self.gap_s, self.seed
@@ -445,8 +456,23 @@ class _Grouping:
         return f"block_s={(self.block_s or DEFAULT_BLOCK_S) / 2:g}"
 
 
+class GroupingParams(TypedDict, total=False):
+    """The fields of :class:`Grouping`, as single keywords of the split functions."""
+
+    by: SplitBy
+    block_s: float | None
+    gap_s: float
+    stratify: str | None
+    seed: int
+
+
+def _grouping(step: str, grouping: Grouping | None, overrides: Mapping[str, Any]) -> Grouping:
+    check_keywords(step, overrides, [f.name for f in dataclasses.fields(Grouping)])
+    return overridden(Grouping, grouping, overrides)
+
+
 def _check_enough_groups(
-    groups: _Groups, g: _Grouping, column: str, names: Sequence[str], fractions: Sequence[float]
+    groups: _Groups, g: Grouping, column: str, names: Sequence[str], fractions: Sequence[float]
 ) -> None:
     n_pos = sum(1 for f in fractions if f > 0)
     if len(groups.keys) >= n_pos:
@@ -467,7 +493,7 @@ def _check_enough_groups(
 def _check_no_empty_part(
     keep_u: BoolArray,
     label: IntArray,
-    g: _Grouping,
+    g: Grouping,
     *,
     n_groups: int,
     column: str,
@@ -516,7 +542,7 @@ def default_block_s(frames: pd.DataFrame, rows: IntArray | None = None) -> float
     return float(min(DEFAULT_BLOCK_S, nice))
 
 
-def _row_times(frames: pd.DataFrame, rows: IntArray, g: _Grouping) -> IntArray | None:
+def _row_times(frames: pd.DataFrame, rows: IntArray, g: Grouping) -> IntArray | None:
     """Timestamps of the usable rows: required for blocks and gaps, else if all present."""
     if g.gap_s > 0 or g.by == "block":
         return _timestamps(frames, rows, _BY_BLOCK)
@@ -547,7 +573,7 @@ def _leakage_s(
 
 
 def _far_from_targets(
-    label: IntArray, n_rows: int, g: _Grouping, names: Sequence[str], fractions: Sequence[float]
+    label: IntArray, n_rows: int, g: Grouping, names: Sequence[str], fractions: Sequence[float]
 ) -> str | None:
     far = [
         f"{nm} {np.sum(label == p) / n_rows:.0%} vs {f:.0%}"
@@ -565,7 +591,7 @@ def _far_from_targets(
 
 def _run(
     frames: pd.DataFrame,
-    g: _Grouping,
+    g: Grouping,
     *,
     column: Literal["split", "fold"],
     names: Sequence[str],
@@ -648,11 +674,8 @@ def assign_splits(
     *,
     test: float = DEFAULT_TEST,
     val: float = DEFAULT_VAL,
-    by: SplitBy = "block",
-    block_s: float | None = None,
-    gap_s: float = 0.0,
-    stratify: str | None = None,
-    seed: int = 0,
+    grouping: Grouping | None = None,
+    **overrides: Unpack[GroupingParams],
 ) -> SplitResult:
     """Assign every frame to train / val / test by groups (see the module docstring).
 
@@ -664,11 +687,10 @@ def assign_splits(
         frames: a frames table (needs frame_id, sequence, x, y, yaw; timestamp_ns for
             ``by="block"`` and for the leakage figure).
         test, val: target fractions; ``test + val`` must be below 1.
-        by: ``"block"`` (default), ``"sequence"`` or ``"random"`` (leaks; warned).
-        block_s: block length in seconds for ``by="block"`` (default: :data:`BLOCK_RULE`).
-        gap_s: drop frames within this many seconds of another part (``by="block"``).
-        stratify: a column (e.g. ``"room"``) whose values are split separately.
-        seed: the only randomness: which groups land where.
+        grouping: how frames are grouped (default: :class:`Grouping`'s defaults: time
+            blocks, seed 0).
+        **overrides: single fields of :class:`Grouping` (``by``, ``block_s``, ``gap_s``,
+            ``stratify``, ``seed``), replacing those of ``grouping``.
 
     Raises:
         InputError: bad fractions, fewer groups than parts (e.g. 2 sequences for 3 parts),
@@ -684,10 +706,9 @@ def assign_splits(
         )
     if test + val == 0:
         raise InputError("test and val are both 0: nothing to split off")
-    grouping = _Grouping(by, block_s, gap_s, stratify, seed)
     return _run(
         frames,
-        grouping,
+        _grouping("assign_splits", grouping, overrides),
         column="split",
         names=SPLIT_ORDER,
         fractions=(test, val, 1.0 - test - val),
@@ -698,11 +719,8 @@ def assign_folds(
     frames: pd.DataFrame,
     *,
     folds: int,
-    by: SplitBy = "block",
-    block_s: float | None = None,
-    gap_s: float = 0.0,
-    stratify: str | None = None,
-    seed: int = 0,
+    grouping: Grouping | None = None,
+    **overrides: Unpack[GroupingParams],
 ) -> SplitResult:
     """Assign every frame a fold 0..folds-1 by groups (same rules as :func:`assign_splits`).
 
@@ -712,11 +730,9 @@ def assign_folds(
     """
     if isinstance(folds, bool) or int(folds) != folds or folds < 2:
         raise InputError(f"folds must be an integer >= 2, got {folds!r}")
-    grouping = _Grouping(by, block_s, gap_s, stratify, seed)
+    g = _grouping("assign_folds", grouping, overrides)
     k = int(folds)
-    return _run(
-        frames, grouping, column="fold", names=[str(i) for i in range(k)], fractions=[1.0 / k] * k
-    )
+    return _run(frames, g, column="fold", names=[str(i) for i in range(k)], fractions=[1.0 / k] * k)
 
 
 def split_dataset(
@@ -726,25 +742,25 @@ def split_dataset(
     test: float = DEFAULT_TEST,
     val: float = DEFAULT_VAL,
     folds: int | None = None,
-    by: SplitBy = "block",
-    block_s: float | None = None,
-    gap_s: float = 0.0,
-    stratify: str | None = None,
-    seed: int = 0,
+    grouping: Grouping | None = None,
     overwrite: bool = False,
     materialize: bool = False,
     image_roots: Mapping[str, PathLike] | None = None,
+    **overrides: Unpack[GroupingParams],
 ) -> tuple[Path, SplitReport]:
     """Split a dataset directory into a new one (the ``labeltools split`` step).
 
     With ``folds`` the ``fold`` column is filled (``test``/``val`` ignored), otherwise the
-    ``split`` column. The output references the input's images unless ``materialize``
-    (see :func:`labeltools.dataset.write_derived`); ``image_roots`` overrides the input's
-    named image roots. Returns the output path and the report (recorded in the card).
+    ``split`` column; ``grouping`` and ``overrides`` are those of :func:`assign_splits`. The
+    output references the input's images unless ``materialize`` (see
+    :func:`labeltools.dataset.write_derived`); ``image_roots`` overrides the input's named
+    image roots. Returns the output path and the report (recorded in the card).
     """
     from labeltools.dataset import Dataset
     from labeltools.derived import deriving_source, write_kept
 
+    g = _grouping("split_dataset", grouping, overrides)
+    stratify = g.stratify
     with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         if isinstance(src, Dataset):
             frames = src.frames
@@ -754,21 +770,15 @@ def split_dataset(
             names = src.table.column_names
             strat = [stratify] if stratify in names else names if stratify is not None else []
             frames = src.kernel_frames(["frame_id", "sequence", "timestamp_ns", *_POSE, *strat])
-        common: dict[str, Any] = {
-            "by": by,
-            "block_s": block_s,
-            "gap_s": gap_s,
-            "stratify": stratify,
-            "seed": seed,
-        }
+        common = dataclasses.asdict(g)
         if folds is not None:
-            result = assign_folds(frames, folds=folds, **common)
+            result = assign_folds(frames, folds=folds, grouping=g)
             params: dict[str, Any] = {"folds": folds, **common}
         else:
-            result = assign_splits(frames, test=test, val=val, **common)
+            result = assign_splits(frames, test=test, val=val, grouping=g)
             params = {"test": test, "val": val, **common}
         del frames  # the assignment's columns are not needed for the write
-        if by != "block":
+        if g.by != "block":
             params.pop("block_s")
         else:
             params["block_s"] = result.report.block_s

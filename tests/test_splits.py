@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from labeltools.errors import InputError
 from labeltools.splits import (
     SPLIT_ORDER,
+    Grouping,
     assign_folds,
     assign_splits,
     cut_groups,
@@ -304,6 +305,32 @@ def test_block_split_needs_timestamps_and_folds_need_groups():
         assign_folds(frames, folds=1)
     with pytest.raises(InputError, match="3 sequence\\(s\\) cannot fill 5 fold parts"):
         assign_folds(frames, folds=5, by="sequence")
+
+
+def test_a_grouping_record_and_single_keywords_agree():
+    frames = _frames([300, 300, 300])
+    by_keyword = assign_splits(frames, block_s=5, gap_s=0.5, seed=3)
+    by_record = assign_splits(frames, grouping=Grouping(block_s=5, gap_s=0.5, seed=3))
+    mixed = assign_splits(frames, grouping=Grouping(block_s=5, gap_s=0.5, seed=0), seed=3)
+    assert by_keyword.values.tolist() == by_record.values.tolist() == mixed.values.tolist()
+    assert by_keyword.report == by_record.report == mixed.report
+    # A different seed moves groups: the keyword really replaced the record's seed.
+    assert assign_splits(frames, grouping=Grouping(block_s=5, gap_s=0.5)).values.tolist() != (
+        mixed.values.tolist()
+    )
+    folds = assign_folds(frames, folds=3, grouping=Grouping(by="sequence"), seed=1)
+    assert (
+        folds.values.tolist()
+        == assign_folds(frames, folds=3, by="sequence", seed=1).values.tolist()
+    )
+    with pytest.raises(
+        TypeError,
+        match="assign_folds\\(\\) got an unexpected keyword argument 'block'; "
+        "it takes block_s, by, gap_s, seed, stratify",
+    ):
+        assign_folds(frames, folds=3, block=5)
+    with pytest.raises(InputError, match="gap_s applies to block splits only"):
+        Grouping(by="random", gap_s=1.0)
 
 
 def test_default_block_length_follows_the_longest_sequence() -> None:

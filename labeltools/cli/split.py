@@ -11,11 +11,12 @@ from labeltools.cli._common import (
     F,
     choice_option,
     derived_dataset_options,
+    field_option,
     finite,
     progress,
     report_done,
 )
-from labeltools.splits import BLOCK_RULE, DEFAULT_TEST, DEFAULT_VAL, split_dataset
+from labeltools.splits import BLOCK_RULE, DEFAULT_TEST, DEFAULT_VAL, Grouping, split_dataset
 
 
 def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
@@ -36,7 +37,7 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
 @choice_option(
     "--by",
     choices=["block", "sequence", "random"],
-    default="block",
+    default=Grouping.by,
     help="Unit of assignment: time blocks, whole sequences, or single frames (leaks).",
 )
 @click.option(
@@ -44,15 +45,14 @@ def _fraction(name: str, default: float, help: str) -> Callable[[F], F]:
     type=finite(min=0, max=1e9, min_open=True),
     help=f"Block length in seconds (--by block) [default: {BLOCK_RULE}].",
 )
-@click.option(
+@field_option(
+    Grouping,
     "--gap-s",
     type=finite(min=0, max=1e9),
-    default=0.0,
-    show_default=True,
     help="Drop frames within this many seconds of another part (--by block).",
 )
 @click.option("--stratify", metavar="COLUMN", help="Split each value of COLUMN (e.g. room) alone.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the group hash.")
+@field_option(Grouping, "--seed", type=int, help="Seed of the group hash.")
 @derived_dataset_options
 @click.pass_context
 def split(
