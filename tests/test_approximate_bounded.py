@@ -11,6 +11,7 @@ import pytest
 from labeltools._typing import IntArray
 from labeltools.sync import approximate, approximate_bounded, approximate_memo, approximate_sweep
 from labeltools.sync.approximate import ApproximateTime, approximate_time, run_reference
+from labeltools.sync.approximate_params import WalkParams
 
 S = 1_000_000_000
 BASE = 1_700_000_000 * S
@@ -24,10 +25,18 @@ def ref_sets(stamps: list[IntArray], *, flush: bool, **opts: Any) -> list[list[i
     return out
 
 
+def params(
+    n: int, *, queue_size: int | None = None, flush: bool = False, **opts: Any
+) -> WalkParams:
+    """The parameters the paths take, as approximate_time derives them."""
+    return ApproximateTime(n, queue_size=queue_size, **opts)._walk_params(flush=flush)
+
+
 def constants(n: int, **opts: Any) -> dict[str, Any]:
-    """The keyword arguments the paths take, as approximate_time derives them."""
-    r = ApproximateTime(n, **opts)
-    return {"k": (r._k_num, r._k_den), "max_interval": r._max_interval, "lower": r._lower}
+    """The exact constants of :func:`params` as keyword arguments (the table of searches
+    takes ``k`` and ``max_interval``)."""
+    p = params(n, **opts)
+    return {"k": p.k, "max_interval": p.max_interval, "lower": p.lower}
 
 
 def messy(rng: np.random.Generator, n: int) -> list[IntArray]:
@@ -71,11 +80,11 @@ def options(rng: np.random.Generator, stamps: list[IntArray]) -> dict[str, Any]:
 
 
 def resumed(
-    walk: Any, stamps: list[IntArray], head: IntArray, cut: list[int], kw: dict[str, Any]
+    walk: Any, stamps: list[IntArray], head: IntArray, cut: list[int], p: WalkParams
 ) -> list[list[int]]:
     """The sets of ``head`` (matched up to ``cut``) and of ``walk`` run again from the cut,
     in the input's indices: what the whole input gives if the cut is sound."""
-    rest, _ = walk([s[x:] for s, x in zip(stamps, cut, strict=True)], **kw)
+    rest, _ = walk([s[x:] for s, x in zip(stamps, cut, strict=True)], p)
     got = np.concatenate([head, rest + np.array(cut)]) if rest.size else head
     out: list[list[int]] = got.tolist()
     return out
@@ -98,15 +107,8 @@ def cases(seed: int, count: int, topics: tuple[int, int]) -> list[tuple[Any, ...
 def test_pair_walk_equals_reference() -> None:
     for stamps, qs, opts, flush in cases(1, 700, (2, 2)):
         want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
-        c = constants(2, **opts)
-        got, cut = approximate_bounded.bounded_pair(
-            *stamps,
-            queue_size=qs,
-            flush=flush,
-            k=c["k"],
-            max_interval=c["max_interval"],
-            lower=tuple(c["lower"]),
-        )
+        p = params(2, queue_size=qs, flush=flush, **opts)
+        got, cut = approximate_bounded.bounded_pair(*stamps, p)
         assert cut is None
         assert got.tolist() == want, (stamps, qs, opts, flush)
         assert approximate_time(stamps, queue_size=qs, flush=flush, **opts).tolist() == want
@@ -117,18 +119,16 @@ def test_pair_walk_cuts_where_a_new_policy_can_take_over() -> None:
     n_cuts = 0
     for stamps, qs, opts, flush in cases(2, 300, (2, 2)):
         want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
-        c = constants(2, **opts)
-        kw = {"queue_size": qs, "k": c["k"], "max_interval": c["max_interval"]}
-        kw["lower"] = tuple(c["lower"])
+        p = params(2, queue_size=qs, flush=flush, **opts)
         a, b = stamps
         for least in (0, 3, (a.size + b.size) // 2):
-            head, cut = approximate_bounded.bounded_pair(a, b, flush=flush, least=least, **kw)
+            head, cut = approximate_bounded.bounded_pair(a, b, p, least=least)
             if cut is None:
                 assert head.tolist() == want
                 continue
             n_cuts += 1
             x, y = cut
-            rest, _ = approximate_bounded.bounded_pair(a[x:], b[y:], flush=flush, **kw)
+            rest, _ = approximate_bounded.bounded_pair(a[x:], b[y:], p)
             got = np.concatenate([head, rest + np.array([x, y])]) if rest.size else head
             assert got.tolist() == want, (stamps, qs, opts, flush, least)
     assert n_cuts > 200
@@ -169,13 +169,13 @@ def test_dense_binding_takes_the_walk_and_sparse_binding_the_closed_form(
     rng = np.random.default_rng(7)
     a, b = cam_odo(rng, 60)
     calls: list[int] = []
-    real = approximate._window_stretch
+    real = approximate.bounded_pair
 
     def counting(*args: Any, **kwargs: Any) -> Any:
-        calls.append(kwargs["least"])
+        calls.append(kwargs.get("least", -1))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(approximate, "_window_stretch", counting)
+    monkeypatch.setattr(approximate, "bounded_pair", counting)
     want3 = ref_sets([a, b], flush=False, queue_size=3)
     assert approximate_time([a, b], queue_size=3).tolist() == want3
     assert calls == [-1]  # the whole input at once
@@ -192,9 +192,8 @@ def test_dense_binding_takes_the_walk_and_sparse_binding_the_closed_form(
 def test_n_topic_walk_equals_reference() -> None:
     for stamps, qs, opts, flush in cases(3, 500, (2, 4)):
         want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
-        got, cut = approximate_bounded.bounded(
-            stamps, queue_size=qs, flush=flush, **constants(len(stamps), **opts)
-        )
+        p = params(len(stamps), queue_size=qs, flush=flush, **opts)
+        got, cut = approximate_bounded.bounded(stamps, p)
         assert cut is None
         assert got.tolist() == want, (stamps, qs, opts, flush)
         assert approximate_time(stamps, queue_size=qs, flush=flush, **opts).tolist() == want
@@ -204,7 +203,7 @@ def test_n_topic_walk_at_epoch_scale() -> None:
     for stamps, qs, _, flush in cases(4, 60, (3, 4)):
         big = [BASE + s * 1_000_000 for s in stamps]
         want = ref_sets(big, flush=flush, queue_size=qs)
-        got, _ = approximate_bounded.bounded(big, queue_size=qs, flush=flush, **constants(len(big)))
+        got, _ = approximate_bounded.bounded(big, params(len(big), queue_size=qs, flush=flush))
         assert got.tolist() == want
 
 
@@ -215,14 +214,14 @@ def test_n_topic_walk_cuts_where_a_new_policy_can_take_over() -> None:
     n_cuts = 0
     for stamps, qs, opts, flush in cases(10, 200, (3, 4)):
         want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
-        kw = {"queue_size": qs, "flush": flush, **constants(len(stamps), **opts)}
+        p = params(len(stamps), queue_size=qs, flush=flush, **opts)
         for least in (1, 5, sum(s.size for s in stamps) // 2):
-            head, cut = approximate_bounded.bounded(stamps, least=least, **kw)
+            head, cut = approximate_bounded.bounded(stamps, p, least=least)
             if cut is None:
                 assert head.tolist() == want
                 continue
             n_cuts += 1
-            got = resumed(approximate_bounded.bounded, stamps, head, cut, kw)
+            got = resumed(approximate_bounded.bounded, stamps, head, cut, p)
             assert got == want, (stamps, qs, opts, flush, least)
     assert n_cuts > 100
 
@@ -230,7 +229,7 @@ def test_n_topic_walk_cuts_where_a_new_policy_can_take_over() -> None:
 def test_n_topic_queue_bound_certificate_is_sound_and_sometimes_tight() -> None:
     n_holds = n_tight = n_cut = 0
     for stamps, _, opts, flush in cases(5, 250, (3, 4)):
-        run = approximate_sweep.unbounded(stamps, flush=flush, **constants(len(stamps), **opts))
+        run = approximate_sweep.unbounded(stamps, params(len(stamps), flush=flush, **opts))
         for qs in range(2, 10):
             over = approximate_sweep.first_overflow(run, qs)
             want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
@@ -266,8 +265,8 @@ def test_n_topic_bounded_queue_cuts_between_sweep_and_window_walk(
     walked: list[int] = []
     real = approximate.window_walk
 
-    def counting(topics: list[IntArray], **kwargs: Any) -> Any:
-        sets, cut = real(topics, **kwargs)
+    def counting(topics: list[IntArray], p: WalkParams, **kwargs: Any) -> Any:
+        sets, cut = real(topics, p, **kwargs)
         walked.append(sum(t.size for t in topics) if cut is None else sum(cut))
         return sets, cut
 

@@ -11,7 +11,8 @@ import pytest
 from labeltools._typing import IntArray
 from labeltools.sync import approximate, approximate_bounded, approximate_bounded3
 from labeltools.sync.approximate import approximate_time
-from tests.test_approximate_bounded import cam_odo, cases, constants, ref_sets, resumed
+from labeltools.sync.approximate_params import WalkParams
+from tests.test_approximate_bounded import cam_odo, cases, params, ref_sets, resumed
 
 
 def drop_heavy(rng: np.random.Generator) -> list[IntArray]:
@@ -35,11 +36,11 @@ def drop_heavy(rng: np.random.Generator) -> list[IntArray]:
 def test_unrolled_walk_equals_reference_and_n_topic_walk() -> None:
     for stamps, qs, opts, flush in cases(21, 400, (3, 3)):
         want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
-        kw = {"queue_size": qs, "flush": flush, **constants(3, **opts)}
-        got, cut = approximate_bounded3.bounded3(stamps, **kw)
+        p = params(3, queue_size=qs, flush=flush, **opts)
+        got, cut = approximate_bounded3.bounded3(stamps, p)
         assert cut is None
         assert got.tolist() == want, (stamps, qs, opts, flush)
-        assert approximate_bounded.bounded(stamps, **kw)[0].tolist() == want
+        assert approximate_bounded.bounded(stamps, p)[0].tolist() == want
 
 
 def test_unrolled_walk_in_the_drop_heavy_regime() -> None:
@@ -57,7 +58,7 @@ def test_unrolled_walk_in_the_drop_heavy_regime() -> None:
         want = approximate.run_reference(ref, stamps, flush=flush).tolist()
         drops += sum(ref.queue_drops)
         got, _ = approximate_bounded3.bounded3(
-            stamps, queue_size=qs, flush=flush, **constants(3, **opts)
+            stamps, params(3, queue_size=qs, flush=flush, **opts)
         )
         assert got.tolist() == want, (stamps, qs, opts, flush)
         assert approximate_time(stamps, queue_size=qs, flush=flush, **opts).tolist() == want
@@ -69,16 +70,16 @@ def test_unrolled_walk_cuts_where_the_n_topic_walk_does() -> None:
     n_cuts = 0
     for stamps, qs, opts, flush in cases(23, 200, (3, 3)):
         want = ref_sets(stamps, flush=flush, queue_size=qs, **opts)
-        kw = {"queue_size": qs, "flush": flush, **constants(3, **opts)}
+        p = params(3, queue_size=qs, flush=flush, **opts)
         for least in (1, 4, sum(s.size for s in stamps) // 2):
-            head, cut = approximate_bounded3.bounded3(stamps, least=least, **kw)
-            other, other_cut = approximate_bounded.bounded(stamps, least=least, **kw)
+            head, cut = approximate_bounded3.bounded3(stamps, p, least=least)
+            other, other_cut = approximate_bounded.bounded(stamps, p, least=least)
             assert (head.tolist(), cut) == (other.tolist(), other_cut)
             if cut is None:
                 assert head.tolist() == want
                 continue
             n_cuts += 1
-            got = resumed(approximate_bounded3.bounded3, stamps, head, cut, kw)
+            got = resumed(approximate_bounded3.bounded3, stamps, head, cut, p)
             assert got == want, (stamps, qs, opts, flush, least)
     assert n_cuts > 100
 
@@ -90,9 +91,7 @@ def test_unrolled_walk_with_lower_bounds_and_at_epoch_scale() -> None:
         lower = [int(np.diff(s).min()) if s.size > 1 else 0 for s in big]
         opts = {"lower_bounds_ns": lower, "age_penalty": float(rng.choice([0.0, 0.1, 0.5]))}
         want = ref_sets(big, flush=flush, queue_size=qs, **opts)
-        got, _ = approximate_bounded3.bounded3(
-            big, queue_size=qs, flush=flush, **constants(3, **opts)
-        )
+        got, _ = approximate_bounded3.bounded3(big, params(3, queue_size=qs, flush=flush, **opts))
         assert got.tolist() == want
 
 
@@ -105,9 +104,9 @@ def test_three_topic_bounded_queue_takes_the_unrolled_walk(
     calls: list[int] = []
     real = approximate_bounded3.bounded3
 
-    def counting(topics: list[IntArray], **kwargs: Any) -> Any:
+    def counting(topics: list[IntArray], p: WalkParams, **kwargs: Any) -> Any:
         calls.append(len(topics))
-        return real(topics, **kwargs)
+        return real(topics, p, **kwargs)
 
     monkeypatch.setattr(approximate_bounded3, "bounded3", counting)
     monkeypatch.setattr(approximate, "run_reference", lambda *a, **k: pytest.fail("reference"))
@@ -116,4 +115,4 @@ def test_three_topic_bounded_queue_takes_the_unrolled_walk(
         assert approximate_time(stamps, queue_size=queue_size, flush=flush).tolist() == want
     assert calls and set(calls) == {3}
     with pytest.raises(ValueError, match="three topics"):
-        real(stamps[:2], queue_size=3, flush=False, **constants(2))
+        real(stamps[:2], params(2, queue_size=3))

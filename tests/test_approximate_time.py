@@ -484,14 +484,7 @@ def test_queue_bound_certificate_is_used_and_sound_on_seeded_streams() -> None:
         got = approximate_time([a, b], flush=flush, queue_size=q, **opts)  # type: ignore[arg-type]
         assert got.tolist() == want, (a, b, q, opts, flush)
         ref = ApproximateTime(2, **opts)  # type: ignore[arg-type]
-        res = approximate_batch.two_topics(
-            np.array(a),
-            np.array(b),
-            k=(ref._k_num, ref._k_den),
-            max_interval=ref._max_interval,
-            lower=(0, 0),
-            flush=flush,
-        )
+        res = approximate_batch.two_topics(np.array(a), np.array(b), ref._walk_params(flush=flush))
         if approximate_batch.queue_bound_holds(res, q, flush=flush):
             n_holds += 1
             assert res.sets.tolist() == want
@@ -514,7 +507,7 @@ def test_bounded_queue_takes_the_fast_path_on_realistic_streams(
     assert approximate_time([img, odo], flush=True, queue_size=1).tolist() == want[1]
     monkeypatch.setattr(approximate, "run_reference", lambda *a, **k: pytest.fail("slow path"))
     assert approximate_time([img, odo], flush=True, queue_size=10).tolist() == want[10]
-    monkeypatch.setattr(approximate, "_window_stretch", lambda *a, **k: pytest.fail("ref"))
+    monkeypatch.setattr(approximate, "bounded_pair", lambda *a, **k: pytest.fail("ref"))
     with pytest.raises(pytest.fail.Exception, match="ref"):
         approximate_time([img, odo], queue_size=1)  # the bound binds: not certified
 
@@ -537,14 +530,14 @@ def test_bounded_queue_cuts_between_closed_form_and_window_walk(
     window walk must run there and only there, and the parts must join up exactly."""
     rng = np.random.default_rng(8)
     stretches: list[int] = []
-    real = approximate._window_stretch
+    real = approximate.bounded_pair
 
     def counting(*args: object, **kwargs: object) -> object:
         sets, cut = real(*args, **kwargs)  # type: ignore[arg-type]
         stretches.append(-1 if cut is None else sum(cut))
         return sets, cut
 
-    monkeypatch.setattr(approximate, "_window_stretch", counting)
+    monkeypatch.setattr(approximate, "bounded_pair", counting)
     by_walk = total = 0
     for case in range(16):
         n = 1200

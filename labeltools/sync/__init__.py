@@ -4,8 +4,8 @@ interpolation, clock offsets (``stamps``) and the image–pose matching options 
 ``approximate`` keeps the event reference and dispatches whole arrays to the paths that are
 tested against it (``approximate_batch``: two topics; ``approximate_sweep``, with the
 searches of ``approximate_memo``: more; ``approximate_bounded``: bounded queues where they
-bind, with ``approximate_bounded3`` for three topics); ``interpolation`` holds the
-interpolators.
+bind, with ``approximate_bounded3`` for three topics; the parameters they share, one
+record: ``approximate_params``); ``interpolation`` holds the interpolators.
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ All times are int64 nanoseconds and all arithmetic on them is exact integer arit
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections import deque
 from collections.abc import Sequence
@@ -40,6 +41,7 @@ from labeltools.sync.approximate_batch import (
 )
 from labeltools.sync.approximate_bounded import bounded_pair
 from labeltools.sync.approximate_bounded3 import window_walk
+from labeltools.sync.approximate_params import WalkParams
 from labeltools.sync.approximate_sweep import first_overflow as sweep_first_overflow
 from labeltools.sync.approximate_sweep import last_cut as sweep_last_cut
 from labeltools.sync.approximate_sweep import overflow_share as sweep_overflow_share
@@ -291,6 +293,11 @@ class ApproximateTime:
         return tuple(
             dq[0][1] if dq else c for dq, c in zip(self._deques, self._counts, strict=True)
         )
+
+    def _walk_params(self, *, flush: bool) -> WalkParams:
+        """This policy's options as the array walks take them (exact integers)."""
+        k = (self._k_num, self._k_den)
+        return WalkParams(self._queue_size, k, self._max_interval, tuple(self._lower), flush)
 
     def _add(self, i: int, stamp: int) -> list[tuple[int, ...]]:
         out = self._out = []
@@ -544,32 +551,22 @@ def approximate_time(
         return np.zeros((0, n), dtype=np.int64)  # a set needs a message of every topic
     if not fast_path_applies(topics, ref._lower):
         return run_reference(ref, topics, flush=flush)
-    k = (ref._k_num, ref._k_den)
-    if n == 2 and queue_size is not None and _bound_binds_densely(topics, ref, queue_size):
-        sets, _ = _window_stretch(
-            topics[0], topics[1], ref=ref, qs=queue_size, least=-1, flush=flush
-        )
+    params = ref._walk_params(flush=flush)
+    qs = params.queue_size
+    if n == 2 and qs is not None and _bound_binds_densely(topics, params):
+        sets, _ = bounded_pair(topics[0], topics[1], params)
         return sets
     if n == 2:
-        res = two_topics(
-            topics[0],
-            topics[1],
-            k=k,
-            max_interval=ref._max_interval,
-            lower=(ref._lower[0], ref._lower[1]),
-            flush=flush,
-        )
-        if queue_size is None or queue_bound_holds(res, queue_size, flush=flush):
+        res = two_topics(topics[0], topics[1], params)
+        if qs is None or queue_bound_holds(res, qs, flush=flush):
             return res.sets
-        return _bounded_pair(
-            topics[0], topics[1], ref=ref, queue_size=queue_size, first=res, flush=flush
-        )
-    if queue_size is None:
-        return sweep(topics, k=k, max_interval=ref._max_interval, lower=ref._lower, flush=flush)
-    return _bounded_many(topics, ref=ref, queue_size=queue_size, flush=flush)
+        return _bounded_pair(topics[0], topics[1], params, first=res)
+    if qs is None:
+        return sweep(topics, params)
+    return _bounded_many(topics, params)
 
 
-def _bound_binds_densely(topics: Sequence[IntArray], ref: ApproximateTime, queue_size: int) -> bool:
+def _bound_binds_densely(topics: Sequence[IntArray], params: WalkParams) -> bool:
     """Whether the queue bound may bind after more than 1% of the arrivals in the first
     half of a prefix of the input (:func:`overflow_share` on the closed form of its first
     1/64). If so, cutting between the closed form and the window walk cannot pay, and the
@@ -580,26 +577,11 @@ def _bound_binds_densely(topics: Sequence[IntArray], ref: ApproximateTime, queue
         return True  # too short for cutting to pay
     t = min(int(a[min(n, a.size) - 1]), int(b[min(n, b.size) - 1]))
     pa, pb = a[: np.searchsorted(a, t, side="right")], b[: np.searchsorted(b, t, side="right")]
-    res = two_topics(
-        pa,
-        pb,
-        k=(ref._k_num, ref._k_den),
-        max_interval=ref._max_interval,
-        lower=(ref._lower[0], ref._lower[1]),
-        flush=False,
-    )
-    return overflow_share(res, queue_size, before=(pa.size + pb.size) // 2) > 0.01
+    res = two_topics(pa, pb, dataclasses.replace(params, flush=False))
+    return overflow_share(res, params.bound(), before=(pa.size + pb.size) // 2) > 0.01
 
 
-def _bounded_pair(
-    a: IntArray,
-    b: IntArray,
-    *,
-    ref: ApproximateTime,
-    queue_size: int,
-    first: TwoTopics,
-    flush: bool,
-) -> IntArray:
+def _bounded_pair(a: IntArray, b: IntArray, params: WalkParams, *, first: TwoTopics) -> IntArray:
     """Two topics with a bounded queue: the unbounded closed form wherever the bound is
     proved not to bind (:func:`first_overflow`), the window walk
     (:func:`~labeltools.sync.approximate_bounded.bounded_pair`) around the places where
@@ -608,11 +590,9 @@ def _bounded_pair(
     The input is cut where a new policy fed the rest would publish what the single run
     publishes (:func:`last_cut` on the closed-form side, the walk's own cut on the other,
     as :meth:`ApproximateTime._cut`); each part is matched as if by a new policy with
-    ``ref``'s options. ``first``: the closed form on the whole input.
+    the options ``params``. ``first``: the closed form on the whole input.
     """
-    qs = queue_size
-    k = (ref._k_num, ref._k_den)
-    lower = (ref._lower[0], ref._lower[1])
+    qs, flush = params.bound(), params.flush
     parts: list[IntArray] = []
     i0 = j0 = 0
     res: TwoTopics | None = first
@@ -620,7 +600,7 @@ def _bounded_pair(
     while i0 < a.size and j0 < b.size:
         sa, sb = a[i0:], b[j0:]
         if res is None:
-            res = two_topics(sa, sb, k=k, max_interval=ref._max_interval, lower=lower, flush=flush)
+            res = two_topics(sa, sb, params)
         over = first_overflow(res, qs, flush=flush)
         if over is None:
             parts.append(res.sets + np.array([i0, j0]))
@@ -640,7 +620,7 @@ def _bounded_pair(
         least = max(over, 0) + 1 + (max(cost, 256) << patience)
         if patience > 1:
             least = -1
-        sets, cut = _window_stretch(a[i0:], b[j0:], ref=ref, qs=qs, least=least, flush=flush)
+        sets, cut = bounded_pair(a[i0:], b[j0:], params, least=least)
         parts.append(sets + np.array([i0, j0]))
         if cut is None:
             break  # the walk reached the end of input
@@ -649,29 +629,26 @@ def _bounded_pair(
     return np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
 
 
-def _bounded_many(
-    topics: Sequence[IntArray], *, ref: ApproximateTime, queue_size: int, flush: bool
-) -> IntArray:
+def _bounded_many(topics: Sequence[IntArray], params: WalkParams) -> IntArray:
     """More topics with a bounded queue: the sweep wherever the bound is proved not to
     bind (:func:`~labeltools.sync.approximate_sweep.first_overflow`), the N-topic window
     walk around the places where it may, as :func:`_bounded_pair` does for two; where a
     probe on the first 1/64 of the input finds the bound binding densely, the walk takes
     everything."""
-    qs, n = queue_size, len(topics)
-    k, mi, lower = (ref._k_num, ref._k_den), ref._max_interval, ref._lower
+    qs, n = params.bound(), len(topics)
     size = max(256, sum(t.size for t in topics) // (64 * n))
     if any(t.size <= 2 * size for t in topics):
         dense = True  # too short for cutting to pay
     else:
         cut = min(int(t[size - 1]) for t in topics)
         head = [t[: np.searchsorted(t, cut, side="right")] for t in topics]
-        probe = unbounded(head, k=k, max_interval=mi, lower=lower, flush=False)
+        probe = unbounded(head, dataclasses.replace(params, flush=False))
         dense = sweep_overflow_share(probe, qs, before=probe.real // 2) > 0.01
     parts: list[IntArray] = []
     at = np.zeros(n, dtype=np.int64)
     rest, patience = list(topics), 0
     while not dense and all(t.size for t in rest):
-        run = unbounded(rest, k=k, max_interval=mi, lower=lower, flush=flush)
+        run = unbounded(rest, params)
         over = sweep_first_overflow(run, qs)
         if over is None:
             parts.append(run.real_sets + at)
@@ -689,37 +666,17 @@ def _bounded_many(
         cost = run.real // 32
         patience = 0 if progress > cost else patience + 1
         least = max(over, 0) + 1 + (max(cost, 256) << patience) if patience < 3 else -1
-        sets, walked = window_walk(
-            rest, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush, least=least
-        )
+        sets, walked = window_walk(rest, params, least=least)
         parts.append(sets + at)
         if walked is None:
             break  # the walk reached the end of input
         at += walked
         rest = [t[x:] for t, x in zip(rest, walked, strict=True)]
     if dense:
-        sets, _ = window_walk(topics, queue_size=qs, k=k, max_interval=mi, lower=lower, flush=flush)
+        sets, _ = window_walk(topics, params)
         parts.append(sets)
     parts = [p for p in parts if p.size]
     return np.concatenate(parts) if parts else np.zeros((0, n), dtype=np.int64)
-
-
-def _window_stretch(
-    a: IntArray, b: IntArray, *, ref: ApproximateTime, qs: int, least: int, flush: bool
-) -> tuple[IntArray, tuple[int, int] | None]:
-    """The window walk with ``ref``'s options from the start of ``a`` and ``b`` until,
-    after at least ``least`` messages (-1: never), a new policy could take over; or to
-    the end (then flushed if ``flush``). Returns the sets and the cut (None: the end)."""
-    return bounded_pair(
-        a,
-        b,
-        queue_size=qs,
-        k=(ref._k_num, ref._k_den),
-        max_interval=ref._max_interval,
-        lower=(ref._lower[0], ref._lower[1]),
-        flush=flush,
-        least=least,
-    )
 
 
 def run_reference(ref: ApproximateTime, topics: Sequence[IntArray], *, flush: bool) -> IntArray:

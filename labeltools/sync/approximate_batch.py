@@ -16,6 +16,7 @@ from typing import Final, TypeAlias
 import numpy as np
 
 from labeltools._typing import BoolArray, IntArray
+from labeltools.sync.approximate_params import WalkParams
 
 __all__ = [
     "TwoTopics",
@@ -124,16 +125,9 @@ class TwoTopics:
     m_b: IntArray
 
 
-def two_topics(
-    a: IntArray,
-    b: IntArray,
-    *,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: tuple[int, int],
-    flush: bool,
-) -> TwoTopics:
-    """ApproximateTime on two sorted, non-empty topics with unbounded queues, in closed form.
+def two_topics(a: IntArray, b: IntArray, params: WalkParams) -> TwoTopics:
+    """ApproximateTime on two sorted, non-empty topics with unbounded queues, in closed form
+    (``params.queue_size`` is not read).
 
     With topics A (0) and B (1) and heads ``a_i``, ``b_j``, the policy (in stamp order,
     bounds respected) reduces to this walk. If ``b_j >= a_i``, ``b_j`` is the pivot: the
@@ -150,6 +144,7 @@ def two_topics(
     clipping ends (:func:`_next_break`); the walk (:func:`_walk`) then does O(1) work per
     run, which in real streams spans most of the input.
     """
+    k, max_interval, flush = params.k, params.max_interval, params.flush
     na, nb = a.size, b.size
     # One stable merge gives the arrival order (equal stamps: A first) and from it, for
     # every message, how many of the other topic arrive before it.
@@ -184,7 +179,7 @@ def two_topics(
     nxt_a = a[np.minimum(pick_b[:-1] + 1, na - 1)]
     brk_b = _next_break(pick_b, na, pivot_ok=b[1:] >= nxt_a, within=within_b, pending=pending_b)
 
-    walk = _Walk(a, b, k=k, max_interval=max_interval, lower=lower)
+    walk = _Walk(a, b, params)
     walk.pending = (pending_a, pending_b)
     # Element access on arrays is slow and converting them to lists costs time linear in
     # their size: walk on the arrays while the walk is short compared to the input.
@@ -204,17 +199,9 @@ def two_topics(
 class _Walk:
     """The sequential part of :func:`two_topics`: its state, and the walk itself."""
 
-    def __init__(
-        self,
-        a: IntArray,
-        b: IntArray,
-        *,
-        k: tuple[int, int],
-        max_interval: int | None,
-        lower: tuple[int, int],
-    ) -> None:
+    def __init__(self, a: IntArray, b: IntArray, params: WalkParams) -> None:
         self.a, self.b = a, b
-        self.k, self.max_interval, self.lower = k, max_interval, lower
+        self.k, self.max_interval, self.lower = params.k, params.max_interval, params.lower
         self.pending = (a.size, b.size)
         self.i = self.j = 0
         self.out_a: list[int] = []  # single sets

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from labeltools._typing import IntArray
+from labeltools.sync.approximate_params import WalkParams
 from labeltools.sync.approximate_sweep import arrival_ranks
 
 __all__ = ["arrived_before", "bounded", "bounded_pair"]
@@ -68,23 +69,15 @@ def arrived_before(topics: Sequence[IntArray], flush: bool) -> list[list[list[in
 class _Windows:
     """The reference's state as index windows, and its processing step on them."""
 
-    def __init__(
-        self,
-        stamps: list[list[int]],
-        *,
-        queue_size: int,
-        k: tuple[int, int],
-        max_interval: int | None,
-        lower: Sequence[int],
-    ) -> None:
+    def __init__(self, stamps: list[list[int]], params: WalkParams) -> None:
         n = len(stamps)
         self.s = stamps
         self.n = n
-        self.qs = queue_size
-        self.num, den = k
+        self.qs = params.bound()
+        self.num, den = params.k
         self.shift = den.bit_length() - 1  # den is a power of two (the ratio of a double)
-        self.mi = _FAR << 1 if max_interval is None else max_interval
-        self.lower = list(lower)
+        self.mi = _FAR << 1 if params.max_interval is None else params.max_interval
+        self.lower = params.lower
         self.lo = [0] * n
         self.p = [0] * n
         self.hi = [0] * n
@@ -278,7 +271,7 @@ class _Pair:
     num: int
     shift: int  # 1 + age_penalty = num / 2**shift
     mi: int  # max_interval (huge for none)
-    lower: tuple[int, int]
+    lower: tuple[int, ...]  # per topic (two)
     least: int  # cut the input once this many messages have arrived (-1: never)
 
 
@@ -401,26 +394,20 @@ def _pair_run(c: _Pair) -> tuple[list[int], list[int], tuple[int, int] | None]:
 
 
 def bounded(
-    topics: Sequence[IntArray],
-    *,
-    queue_size: int,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: Sequence[int],
-    flush: bool,
-    least: int = -1,
+    topics: Sequence[IntArray], params: WalkParams, *, least: int = -1
 ) -> tuple[IntArray, list[int] | None]:
     """ApproximateTime on sorted, non-empty topics with a bounded queue (any number).
 
     Same result as the event reference fed in stamp order (ties: lower topic first), for
-    stamps that respect the lower bounds ``lower``. ``k`` is ``1 + age_penalty`` as an
-    exact ratio; with ``flush``, one infinitely late message is fed to each topic after
-    the input, in topic order, and sets that contain one are left out, as
+    stamps that respect the lower bounds ``params.lower`` (``params.queue_size`` must not
+    be None). With ``params.flush``, one infinitely late message is fed to each topic
+    after the input, in topic order, and sets that contain one are left out, as
     :meth:`ApproximateTime.flush` does. With ``least >= 0``, stops at the first point,
     once ``least`` messages have arrived, where a new policy fed the messages from there
     on would publish what this one publishes, and returns it (per topic, the index of
     the first message still held) as the second value; None: matched to the end.
     """
+    flush = params.flush
     n = len(topics)
     stamps = [t.tolist() for t in topics]
     ranks = [r.tolist() for r in arrival_ranks(topics)]
@@ -429,7 +416,7 @@ def bounded(
         for t in range(n):
             stamps[t].append(_FAR)
             ranks[t].append(real + t)
-    w = _Windows(stamps, queue_size=queue_size, k=k, max_interval=max_interval, lower=lower)
+    w = _Windows(stamps, params)
     cut = w.run(ranks, arrived_before(topics, flush), least=least, real=real)
     sets = np.array(w.out, dtype=np.int64).reshape(-1, n)
     if flush and cut is None:
@@ -439,15 +426,7 @@ def bounded(
 
 
 def bounded_pair(
-    a: IntArray,
-    b: IntArray,
-    *,
-    queue_size: int,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: tuple[int, int],
-    flush: bool,
-    least: int = -1,
+    a: IntArray, b: IntArray, params: WalkParams, *, least: int = -1
 ) -> tuple[IntArray, tuple[int, int] | None]:
     """:func:`bounded` for two topics, through the unrolled walk :func:`_pair_run`.
 
@@ -455,9 +434,10 @@ def bounded_pair(
     where a new policy fed the messages from there on would publish what this one
     publishes (as :meth:`ApproximateTime._cut`), and returns it as the second value
     (per topic, the index of the first message still held); None: matched to the end
-    (and flushed, with ``flush``).
+    (and flushed, with ``params.flush``).
     """
-    num, den = k
+    flush, max_interval = params.flush, params.max_interval
+    num, den = params.k
     shift = den.bit_length() - 1
     if den != 1 << shift:  # the ratio of a double always has a power-of-two denominator
         raise ValueError(f"1 + age_penalty = {num}/{den}: not a dyadic ratio")
@@ -469,11 +449,11 @@ def bounded_pair(
         m_a=m_a.tolist(),
         m_b=m_b.tolist(),
         real=a.size + b.size,
-        qs=queue_size,
+        qs=params.bound(),
         num=num,
         shift=shift,
         mi=_FAR << 1 if max_interval is None else max_interval,
-        lower=lower,
+        lower=params.lower,
         least=least,
     )
     if flush:  # A's late message arrives after every real one, then B's

@@ -31,6 +31,7 @@ import numpy as np
 
 from labeltools._typing import IntArray
 from labeltools.sync.approximate_bounded import arrived_before, bounded
+from labeltools.sync.approximate_params import WalkParams
 
 __all__ = ["bounded3", "window_walk"]
 
@@ -336,32 +337,26 @@ def _run(
 
 
 def bounded3(
-    topics: Sequence[IntArray],
-    *,
-    queue_size: int,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: Sequence[int],
-    flush: bool,
-    least: int = -1,
+    topics: Sequence[IntArray], params: WalkParams, *, least: int = -1
 ) -> tuple[IntArray, list[int] | None]:
     """:func:`~labeltools.sync.approximate_bounded.bounded` for exactly three topics,
     through the unrolled walk: same arguments, same result (the sets, and the cut where
     a new policy could take over once ``least`` messages arrived, or None)."""
     if len(topics) != 3:
         raise ValueError(f"bounded3 takes three topics; got {len(topics)}")
+    qs, flush = params.bound(), params.flush
     stamps = [t.tolist() for t in topics]
     real = sum(len(x) for x in stamps)
     if flush:  # one late message per topic, after every real one, in topic order
         for x in stamps:
             x.append(_FAR)
-    num, den = k
-    mi = _FAR << 1 if max_interval is None else max_interval
+    num, den = params.k
+    mi = _FAR << 1 if params.max_interval is None else params.max_interval
     out: list[list[int]] = [[], [], []]
     # den is a power of two (the ratio of a double): 1 + age_penalty = num / 2**sh.
-    (s0, s1, s2), (l0, l1, l2), (o0, o1, o2) = stamps, lower, out
+    (s0, s1, s2), (l0, l1, l2), (o0, o1, o2) = stamps, params.lower, out
     c = _Const(s0, s1, s2, mi, num, den.bit_length() - 1, l0, l1, l2, o0, o1, o2)
-    cut = _run(c, arrived_before(topics, flush), queue_size, least, real)
+    cut = _run(c, arrived_before(topics, flush), qs, least, real)
     sets = np.array(out, dtype=np.int64).T.reshape(-1, 3)
     if flush and cut is None:
         sets = sets[(sets < np.array([t.size for t in topics])).all(axis=1)]
@@ -369,24 +364,9 @@ def bounded3(
 
 
 def window_walk(
-    topics: Sequence[IntArray],
-    *,
-    queue_size: int,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: Sequence[int],
-    flush: bool,
-    least: int = -1,
+    topics: Sequence[IntArray], params: WalkParams, *, least: int = -1
 ) -> tuple[IntArray, list[int] | None]:
     """The window walk on any number of topics: :func:`bounded3` for three, otherwise
     :func:`~labeltools.sync.approximate_bounded.bounded` (same arguments, same result)."""
     walk = bounded3 if len(topics) == 3 else bounded
-    return walk(
-        topics,
-        queue_size=queue_size,
-        k=k,
-        max_interval=max_interval,
-        lower=lower,
-        flush=flush,
-        least=least,
-    )
+    return walk(topics, params, least=least)

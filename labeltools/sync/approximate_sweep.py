@@ -32,6 +32,7 @@ import numpy as np
 
 from labeltools._typing import IntArray
 from labeltools.sync.approximate_memo import Memo, memo
+from labeltools.sync.approximate_params import WalkParams
 
 __all__ = [
     "Unbounded",
@@ -146,18 +147,15 @@ class _Sweep:
         self,
         stamps: list[list[int]] | list[_Ints],
         ranks: list[list[int]] | list[_Ints],
-        *,
-        k: tuple[int, int],
-        max_interval: int | None,
-        lower: Sequence[int],
+        params: WalkParams,
     ) -> None:
         self.s = stamps
         self.ranks = ranks
         self.n = len(stamps)
         self.sizes = [len(s) for s in stamps]
-        self.num, self.den = k
-        self.max_interval = max_interval
-        self.lower = list(lower)
+        self.num, self.den = params.k
+        self.max_interval = params.max_interval
+        self.lower = params.lower
         self.seen = -1  # arrival rank of the latest message the reference has processed
         self.memo: Memo | None = None  # searches run ahead (approximate_memo)
         # Per set published, the latest arrival read by then: the arrival that publishes it.
@@ -402,20 +400,16 @@ class _Sweep:
 
 
 def _sweep_all(
-    topics: Sequence[IntArray],
-    *,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: Sequence[int],
-    flush: bool,
+    topics: Sequence[IntArray], params: WalkParams
 ) -> tuple[IntArray, list[IntArray], IntArray]:
     """The sets of :func:`sweep`, those with a flush message (index = topic size) kept,
     each message's position in arrival order (:func:`arrival_ranks`) and per set the
     arrival that publishes it."""
-    n = len(topics)
+    n, flush = len(topics), params.flush
     rank_arrays = arrival_ranks(topics)
     total = sum(t.size for t in topics)
-    table = memo(topics, rank_arrays, k=k, max_interval=max_interval) if n == 3 else None
+    k, mi = params.k, params.max_interval
+    table = memo(topics, rank_arrays, k=k, max_interval=mi) if n == 3 else None
     stamps: list[list[int]] | list[_Ints]
     ranks: list[list[int]] | list[_Ints]
     if table is not None:  # few items are read: views (flush: one late message per topic)
@@ -424,7 +418,7 @@ def _sweep_all(
     else:  # flush: one late message per topic, fed after every real one, in topic order
         stamps = [t.tolist() + ([_FAR] if flush else []) for t in topics]
         ranks = [r.tolist() + ([total + t] if flush else []) for t, r in enumerate(rank_arrays)]
-    walk = _Sweep(stamps, ranks, k=k, max_interval=max_interval, lower=lower)
+    walk = _Sweep(stamps, ranks, params)
     walk.memo = table
     sets = walk.run3() if n == 3 else np.array(walk.run(), dtype=np.int64).reshape(-1, n)
     return sets, rank_arrays, np.array(walk.published, dtype=np.int64)
@@ -438,23 +432,17 @@ def _real(sets: IntArray, topics: Sequence[IntArray]) -> IntArray:
     return out
 
 
-def sweep(
-    topics: Sequence[IntArray],
-    *,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: Sequence[int],
-    flush: bool,
-) -> IntArray:
-    """ApproximateTime on sorted, non-empty topics with unbounded queues (any number).
+def sweep(topics: Sequence[IntArray], params: WalkParams) -> IntArray:
+    """ApproximateTime on sorted, non-empty topics with unbounded queues (any number;
+    ``params.queue_size`` is not read).
 
     Same result as the event reference fed in stamp order (ties: lower topic first), for
-    stamps that respect the lower bounds ``lower``. ``k`` is ``1 + age_penalty`` as an
-    exact ratio; with ``flush``, one infinitely late message is appended to each topic and
-    sets that contain one are left out, as :meth:`ApproximateTime.flush` does.
+    stamps that respect the lower bounds ``params.lower``. With ``params.flush``, one
+    infinitely late message is appended to each topic and sets that contain one are left
+    out, as :meth:`ApproximateTime.flush` does.
     """
-    sets, _, _ = _sweep_all(topics, k=k, max_interval=max_interval, lower=lower, flush=flush)
-    return _real(sets, topics) if flush else sets
+    sets, _, _ = _sweep_all(topics, params)
+    return _real(sets, topics) if params.flush else sets
 
 
 @dataclass(frozen=True)
@@ -492,23 +480,16 @@ class Unbounded:
         return out
 
 
-def unbounded(
-    topics: Sequence[IntArray],
-    *,
-    k: tuple[int, int],
-    max_interval: int | None,
-    lower: Sequence[int],
-    flush: bool,
-) -> Unbounded:
-    """The sweep on ``topics`` with what the queue-bound certificate needs of it.
+def unbounded(topics: Sequence[IntArray], params: WalkParams) -> Unbounded:
+    """The sweep on ``topics`` with what the queue-bound certificate needs of it
+    (``params.queue_size`` is not read).
 
     A set is published on the arrival of the latest message the policy has read by the
     end of its search: the processing that ends the search runs on an arrival into an
     empty queue, whose message it reads (the sweep reads the same messages).
     """
-    sets, rank_arrays, by = _sweep_all(
-        topics, k=k, max_interval=max_interval, lower=lower, flush=flush
-    )
+    flush = params.flush
+    sets, rank_arrays, by = _sweep_all(topics, params)
     total = sum(t.size for t in topics)
     ranks = [np.append(r, total + t) if flush else r for t, r in enumerate(rank_arrays)]
     return Unbounded(
