@@ -19,18 +19,19 @@ See docs/thinning.md.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
 import numpy.typing as npt
 
 from labeltools._codes import str_codes
-from labeltools._records import attrs
+from labeltools._records import attrs, check_keywords, overridden
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, heading_bin, pose_arrays
@@ -44,6 +45,8 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_YAW_BINS",
     "DensityGrid",
+    "ThinOptions",
+    "ThinParams",
     "ThinReport",
     "ThinResult",
     "default_cell",
@@ -382,6 +385,44 @@ def _cell_stats(cells: _Cells, keep_usable: BoolArray | None = None) -> tuple[in
 
 
 @dataclass(frozen=True)
+class ThinOptions:
+    """The options of :func:`thin_frames` and :func:`thin_dataset`; checked once, here."""
+
+    threshold: int
+    """Most frames a cell keeps; cells at or below it are untouched."""
+    cell: float | None = None
+    """Side of the density cells, in the dataset's unit; None: :func:`default_cell`."""
+    yaw_bins: int = DEFAULT_YAW_BINS
+    """Heading bins per cell; 1 ignores heading."""
+    by_sequence: bool = False
+    """Count density per sequence (cap each recording alone)."""
+    seed: int | None = None
+    """Breaks ties between frames with equal timestamps; None: they keep the input order."""
+
+    def __post_init__(self) -> None:
+        _check_params(self.threshold, 1.0 if self.cell is None else self.cell, self.yaw_bins)
+
+
+class ThinParams(TypedDict, total=False):
+    """The fields of :class:`ThinOptions`, as single keywords of the thinning steps."""
+
+    threshold: int
+    cell: float | None
+    yaw_bins: int
+    by_sequence: bool
+    seed: int | None
+
+
+def _thin_options(
+    step: str, options: ThinOptions | None, overrides: Mapping[str, Any]
+) -> ThinOptions:
+    check_keywords(step, overrides, [f.name for f in dataclasses.fields(ThinOptions)])
+    if options is None and "threshold" not in overrides:
+        raise TypeError(f"{step}() needs a threshold (a keyword, or in options)")
+    return overridden(ThinOptions, options, overrides)
+
+
+@dataclass(frozen=True)
 class ThinReport:
     """What :func:`thin_frames` did (a :class:`~labeltools._typing.StepReport`).
 
@@ -471,51 +512,49 @@ def _times(frames: pd.DataFrame) -> tuple[IntArray | None, str]:
 
 def thin_frames(
     frames: pd.DataFrame,
+    options: ThinOptions | None = None,
     *,
-    threshold: int,
-    cell: float | None = None,
-    yaw_bins: int = DEFAULT_YAW_BINS,
-    by_sequence: bool = False,
-    seed: int | None = None,
     units: str = "",
+    **overrides: Unpack[ThinParams],
 ) -> ThinResult:
     """Density-thin a frames table: :func:`density_thin` over x, y, yaw, timestamp_ns.
 
+    The options are a :class:`ThinOptions`, its fields as single keywords
+    (``thin_frames(frames, threshold=20)``), or both (the keywords replace the record's).
     Frames with a non-finite x, y or yaw have no ground truth: they are dropped and
     counted (``report.nonfinite_dropped``), whatever ``yaw_bins`` is. ``cell=None`` uses
     :func:`default_cell`. Within a cell, frames are ordered by ``timestamp_ns``, or by
     row order when some frame lacks one.
     """
-    _check_params(threshold, 1.0 if cell is None else cell, yaw_bins)
+    opts = _thin_options("thin_frames", options, overrides)
     x, y, yaw, finite = pose_arrays(frames)
     xs = x if finite.all() else np.where(finite, x, np.nan)
-    is_default = cell is None
-    cell_v = default_cell(xs, y) if cell is None else float(cell)
+    cell_v = default_cell(xs, y) if opts.cell is None else float(opts.cell)
     t, time_source = _times(frames)
     groups = None
-    if by_sequence:
+    if opts.by_sequence:
         if "sequence" not in frames.columns:
             raise InputError("by_sequence needs a 'sequence' column")
         # Codes in the order of the sequence names, as strings: the same groups.
         groups = str_codes(frames["sequence"])[0]
-    cells = _cells(xs, y, cell=cell_v, yaw=yaw, yaw_bins=yaw_bins, groups=groups)
-    keep, counts = _thin_cells(cells, int(threshold), t=t, seed=seed)
+    cells = _cells(xs, y, cell=cell_v, yaw=yaw, yaw_bins=opts.yaw_bins, groups=groups)
+    keep, counts = _thin_cells(cells, int(opts.threshold), t=t, seed=opts.seed)
     occupied_after, max_after = _cell_stats(cells, keep[cells.usable])
     if occupied_after != len(counts):  # pragma: no cover - guarded by the property tests
         raise RuntimeError("density thinning emptied a cell; please report this bug")
     report = ThinReport(
-        threshold=int(threshold),
+        threshold=int(opts.threshold),
         cell=cell_v,
-        cell_is_default=is_default,
-        yaw_bins=int(yaw_bins),
-        by_sequence=by_sequence,
-        seed=seed,
+        cell_is_default=opts.cell is None,
+        yaw_bins=int(opts.yaw_bins),
+        by_sequence=opts.by_sequence,
+        seed=opts.seed,
         units=units,
         frames_before=len(frames),
         frames_after=int(keep.sum()),
         nonfinite_dropped=int((~finite).sum()),
         cells_occupied=len(counts),
-        cells_capped=int((counts > threshold).sum()),
+        cells_capped=int((counts > opts.threshold).sum()),
         max_density_before=int(counts.max()) if len(counts) else 0,
         max_density_after=max_after,
         time_source=time_source,
@@ -526,19 +565,17 @@ def thin_frames(
 def thin_dataset(
     dataset: PathLike | Dataset,
     output: PathLike,
+    options: ThinOptions | None = None,
     *,
-    threshold: int,
-    cell: float | None = None,
-    yaw_bins: int = DEFAULT_YAW_BINS,
-    by_sequence: bool = False,
-    seed: int | None = None,
     overwrite: bool = False,
     materialize: bool = False,
     image_roots: Mapping[str, PathLike] | None = None,
+    **overrides: Unpack[ThinParams],
 ) -> tuple[Path, ThinReport]:
     """Thin a dataset directory into a new one (the ``labeltools thin`` step).
 
-    The card of the output records the step with its parameters (the cell actually used
+    The options are those of :func:`thin_frames`, checked before anything is read. The
+    card of the output records the step with its parameters (the cell actually used
     included) and the report. The output references the input's images (its card's
     ``image_root``) unless ``materialize``, which hard-links them into it;
     ``image_roots`` overrides the input's named image roots (see
@@ -547,20 +584,13 @@ def thin_dataset(
     from labeltools.dataset import Dataset
     from labeltools.derived import deriving_source, write_kept
 
+    opts = _thin_options("thin_dataset", options, overrides)
     with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         # A folder is read as Arrow: the kernel gets only the columns it reads, and the
         # kept rows are written from Arrow (the same bytes as through pandas).
-        cols = ["x", "y", "yaw", "timestamp_ns", *(["sequence"] if by_sequence else [])]
+        cols = ["x", "y", "yaw", "timestamp_ns", *(["sequence"] if opts.by_sequence else [])]
         frames = src.frames if isinstance(src, Dataset) else src.kernel_frames(cols)
-        result = thin_frames(
-            frames,
-            threshold=threshold,
-            cell=cell,
-            yaw_bins=yaw_bins,
-            by_sequence=by_sequence,
-            seed=seed,
-            units=src.units,
-        )
+        result = thin_frames(frames, opts, units=src.units)
         del frames  # the kernel's columns are not needed for the write
         rep = result.report
         params = attrs(rep, "threshold cell yaw_bins by_sequence seed")

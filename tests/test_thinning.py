@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from labeltools.errors import InputError
 from labeltools.thinning import (
     DensityGrid,
+    ThinOptions,
     default_cell,
     density_grid,
     density_thin,
@@ -302,6 +303,24 @@ def test_thin_frames_report_and_nan_policy():
     again = thin_frames(out, threshold=5, cell=rep.cell)
     assert again.report.frames_after == len(out)
     assert again.report.to_json()["removed_by_cap"] == 0
+
+
+def test_an_options_record_and_single_keywords_agree():
+    frames = make_frames(np.random.default_rng(11), n=3000, n_sequences=2)
+    by_keyword = thin_frames(frames, threshold=4, cell=80.0, seed=2)
+    by_record = thin_frames(frames, ThinOptions(threshold=4, cell=80.0, seed=2))
+    mixed = thin_frames(frames, ThinOptions(threshold=9, cell=80.0, seed=2), threshold=4)
+    assert by_keyword.report == by_record.report == mixed.report
+    assert (by_keyword.keep == by_record.keep).all() and (by_keyword.keep == mixed.keep).all()
+    assert mixed.report.threshold == 4  # the keyword replaced the record's threshold
+    with pytest.raises(InputError, match="threshold must be an integer >= 1"):
+        ThinOptions(threshold=0)
+    with pytest.raises(InputError, match="cell must be a positive"):
+        thin_frames(frames, ThinOptions(threshold=4), cell=-1.0)
+    with pytest.raises(TypeError, match="thin_frames\\(\\) needs a threshold"):
+        thin_frames(frames)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'treshold'; it takes "):
+        thin_frames(frames, treshold=4)
 
 
 def test_thin_frames_by_sequence_and_row_order():
