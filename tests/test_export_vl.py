@@ -96,9 +96,9 @@ def six_dof(base: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def bare(base: Path) -> Path:
+def bare(base: Path, planar: Path) -> Path:
     """The split planar frames with no onboard camera in the card."""
-    src = read_dataset(base / "planar")
+    src = read_dataset(planar)
     return _derive(src, base / "bare", src.frames, camera=None)
 
 
@@ -206,8 +206,8 @@ def test_7scenes_round_trip_through_the_importer(planar: Path, tmp_path: Path) -
     assert _angle(got_r, r_wc[rows]).max() <= ROT_TOL
 
 
-def test_7scenes_gives_each_sequence_and_split_a_folder(base: Path, tmp_path: Path) -> None:
-    src = read_dataset(base / "planar")
+def test_7scenes_gives_each_sequence_and_split_a_folder(planar: Path, tmp_path: Path) -> None:
+    src = read_dataset(planar)
     frames = src.frames.copy()
     frames["sequence"] = ["a"] * 10 + ["b"] * 20
     frames["split"] = ["train"] * 5 + ["test"] * 5 + ["train"] * 20
@@ -373,13 +373,13 @@ def test_colmap_camera_models() -> None:
 # ----------------------------------------------------------------------------- shared rules
 
 
-def test_millimetres_become_metres(base: Path, tmp_path: Path) -> None:
+def test_millimetres_become_metres(planar: Path, tmp_path: Path) -> None:
     """The same scene in mm and in m exports to the same numbers (the mount scaled too)."""
-    src = read_dataset(base / "planar")
+    src = read_dataset(planar)
     frames = src.frames.copy()
     frames[["x", "y"]] = frames[["x", "y"]] / 1000
     metres = _derive(src, tmp_path / "m", frames, camera=MOUNTED, units="m")
-    _, rep_mm = export_colmap(base / "planar", tmp_path / "mm-out")
+    _, rep_mm = export_colmap(planar, tmp_path / "mm-out")
     _, rep_m = export_colmap(metres, tmp_path / "m-out")
     assert "metres (from mm)" in rep_mm.summary() and "(from" not in rep_m.summary()
 
@@ -424,8 +424,8 @@ def test_missing_camera_parts_are_refused_before_writing(bare: Path, tmp_path: P
     assert report.frames == 30 and "fx=30" in report.camera
 
 
-def test_unsplit_frames_follow_the_common_rule(base: Path, tmp_path: Path) -> None:
-    src = read_dataset(base / "planar")
+def test_unsplit_frames_follow_the_common_rule(planar: Path, tmp_path: Path) -> None:
+    src = read_dataset(planar)
     frames = src.frames.copy()
     frames.loc[frames.index[:4], "split"] = None
     part = _derive(src, tmp_path / "part", frames, camera=MOUNTED)
@@ -439,8 +439,8 @@ def test_unsplit_frames_follow_the_common_rule(base: Path, tmp_path: Path) -> No
         export_kapture(part, tmp_path / "clash", unsplit_as="query")
 
 
-def test_frames_without_a_pose_are_refused(base: Path, tmp_path: Path) -> None:
-    src = read_dataset(base / "planar")
+def test_frames_without_a_pose_are_refused(planar: Path, tmp_path: Path) -> None:
+    src = read_dataset(planar)
     frames = src.frames.copy()
     frames.loc[5, "x"] = np.nan
     path = _derive(src, tmp_path / "nan", frames, camera=MOUNTED)
@@ -449,8 +449,8 @@ def test_frames_without_a_pose_are_refused(base: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
-def test_frame_ids_become_safe_unique_names(base: Path) -> None:
-    src = read_dataset(base / "planar")
+def test_frame_ids_become_safe_unique_names(planar: Path) -> None:
+    src = read_dataset(planar)
     frames = src.frames.iloc[:4].copy()
     frames["frame_id"] = ["run1/a b", "run1/a,b", "x/../y", ".hidden"]
     names, changed = frame_names(dataclasses.replace(src, frames=frames), reserved=["run1"])
