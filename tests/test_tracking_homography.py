@@ -13,10 +13,12 @@ from hypothesis import strategies as st
 from labeltools.arena import AnchorSpec, ArenaSpec, CameraSpec, RobotSpec
 from labeltools.errors import TrackingError
 from labeltools.tracking.homography import (
+    AnchorFit,
     CameraModel,
     apply_homography,
     estimate_focal,
     fit_camera_from_anchors,
+    fit_plane_map,
     floor_homography,
 )
 from tests.test_tracking_render import look_at
@@ -138,6 +140,30 @@ def test_a_misplaced_anchor_is_left_out_of_the_camera_fit() -> None:
     assert fitted.dropped_anchors == (2,)
     assert sorted(fitted.anchor_err_px) == [0, 1, 3]
     assert fitted.reproj_err_px < 0.2
+
+
+def test_the_fit_record_and_single_keywords_agree() -> None:
+    model, _, _ = _camera()
+    arena = _arena()
+    obs = _anchor_obs(model, arena, noise=0.05)
+    moved = AnchorSpec(2, 1120.0 - 40.0, 820.0, 70.0)
+    bad = ArenaSpec(
+        arena.dictionary, arena.units, (*arena.anchors[:2], moved, arena.anchors[3]), arena.robot
+    )
+    spec = CameraSpec(model.camera_matrix, model.dist_coeffs)
+    how = AnchorFit(image_size=SIZE, camera=spec)
+    by_keyword = fit_camera_from_anchors(obs, bad, camera=spec, image_size=SIZE)
+    by_record = fit_camera_from_anchors(obs, bad, how)
+    assert by_record.dropped_anchors == by_keyword.dropped_anchors == (2,)
+    np.testing.assert_array_equal(by_record.tvec, by_keyword.tvec)
+    # A keyword replaces the record's field: with no tolerance for the rest, none is dropped.
+    assert fit_camera_from_anchors(obs, bad, how, rest_px=0.0).dropped_anchors == ()
+    # The plane map fits the same camera from the same record.
+    plane = fit_plane_map(obs, bad, how)
+    assert plane.camera is not None and plane.dropped_anchors == (2,)
+    np.testing.assert_array_equal(plane.camera.tvec, by_record.tvec)
+    with pytest.raises(TypeError, match="image_size"):
+        fit_camera_from_anchors(obs, bad, camera=spec)  # no image size: nothing to fit in
 
 
 def test_too_few_anchors() -> None:

@@ -28,15 +28,18 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 
+from labeltools._records import overridden
 from labeltools._typing import FloatArray
 from labeltools.arena import ArenaSpec, CameraSpec
 from labeltools.errors import TrackingError
 
 __all__ = [
+    "AnchorFit",
+    "AnchorFitParams",
     "CameraModel",
     "FocalEstimate",
     "PlaneMap",
@@ -341,50 +344,70 @@ def fit_camera(
     return model
 
 
+@dataclass(frozen=True)
+class AnchorFit:
+    """How the static camera is fitted to the anchors' corners (:func:`fit_camera_from_anchors`,
+    :func:`fit_plane_map`)."""
+
+    image_size: tuple[int, int]
+    """(width, height) of the images in pixels."""
+    camera: CameraSpec | None = None
+    """The intrinsics and distortion; None: the focal length is estimated, no distortion."""
+    min_tilt_deg: float = 10.0
+    """Least camera tilt the focal length is estimated from (:func:`estimate_focal`)."""
+    outlier_px: float = 3.0
+    """An anchor reprojecting worse than this is tried left out."""
+    rest_px: float | None = None
+    """RMS the other anchors must fit within for one to be dropped; None: ``outlier_px / 2``."""
+    source: str = "the video"
+    """What the corners were seen in, for the messages."""
+
+
+class AnchorFitParams(TypedDict, total=False):
+    """The fields of :class:`AnchorFit`, as single keywords of the fits."""
+
+    image_size: tuple[int, int]
+    camera: CameraSpec | None
+    min_tilt_deg: float
+    outlier_px: float
+    rest_px: float | None
+    source: str
+
+
 def fit_camera_from_anchors(
     observed: Mapping[int, FloatArray],
     arena: ArenaSpec,
-    *,
-    camera: CameraSpec | None,
-    image_size: tuple[int, int],
-    min_tilt_deg: float = 10.0,
-    outlier_px: float = 3.0,
-    rest_px: float | None = None,
-    source: str = "the video",
+    fit: AnchorFit | None = None,
+    **overrides: Unpack[AnchorFitParams],
 ) -> CameraModel:
     """Fit the static camera to per-anchor (4, 2) pixel corners (e.g. medians over frames).
 
-    Without ``camera`` the focal length is estimated first (:func:`estimate_focal`). When
-    an anchor reprojects worse than ``outlier_px``, the fit is repeated without each anchor
-    in turn; if leaving one out makes the rest fit (RMS within ``rest_px``, default
-    ``outlier_px / 2``) while it stays off (by ``outlier_px`` and ten times the rest's
-    RMS), it is dropped (a misplaced anchor must not bend the camera pose). A camera that
-    fits every anchor a little off (a wrong focal length, unmodelled distortion) fits
-    three anchors better than four, but not ten times better than the one left out: no
-    anchor is dropped then. This needs at least 4 anchors: with 3, any of them could be
-    the wrong one.
+    ``fit`` (:class:`AnchorFit`) says how, or its fields as single keywords (``camera=None,
+    image_size=(1280, 720)``), or both. Without ``camera`` the focal length is estimated
+    first (:func:`estimate_focal`). When an anchor reprojects worse than ``outlier_px``, the
+    fit is repeated without each anchor in turn; if leaving one out makes the rest fit (RMS
+    within ``rest_px``, default ``outlier_px / 2``) while it stays off (by ``outlier_px``
+    and ten times the rest's RMS), it is dropped (a misplaced anchor must not bend the
+    camera pose). A camera that fits every anchor a little off (a wrong focal length,
+    unmodelled distortion) fits three anchors better than four, but not ten times better
+    than the one left out: no anchor is dropped then. This needs at least 4 anchors: with 3,
+    any of them could be the wrong one.
 
     Raises:
         TrackingError: fewer than 2 anchors, or the focal length cannot be estimated.
     """
-    ids = _usable_ids(observed, arena, source)
+    how = overridden(AnchorFit, fit, overrides)
+    outlier_px, rest_px = how.outlier_px, how.rest_px
+    ids = _usable_ids(observed, arena, how.source)
     dropped: list[int] = []
-    fit = functools.partial(
-        _fit_ids,
-        observed=observed,
-        arena=arena,
-        camera=camera,
-        image_size=image_size,
-        min_tilt_deg=min_tilt_deg,
-        source=source,
-    )
-    model, per = fit(ids)
+    fit_to = functools.partial(_fit_ids, observed=observed, arena=arena, how=how)
+    model, per = fit_to(ids)
     while len(ids) >= 4 and float(per.max()) > outlier_px:
         best: tuple[float, int, CameraModel, FloatArray] | None = None
         for k in range(len(ids)):
             rest = ids[:k] + ids[k + 1 :]
             try:
-                m_k, per_k = fit(rest)
+                m_k, per_k = fit_to(rest)
             except TrackingError:
                 continue
             rms = float(np.sqrt(np.mean(per_k**2)))
@@ -422,23 +445,19 @@ def _usable_ids(observed: Mapping[int, FloatArray], arena: ArenaSpec, source: st
 
 
 def _fit_ids(
-    ids: list[int],
-    *,
-    observed: Mapping[int, FloatArray],
-    arena: ArenaSpec,
-    camera: CameraSpec | None,
-    image_size: tuple[int, int],
-    min_tilt_deg: float,
-    source: str,
+    ids: list[int], *, observed: Mapping[int, FloatArray], arena: ArenaSpec, how: AnchorFit
 ) -> tuple[CameraModel, FloatArray]:
     """Fit to the anchors ``ids``; return the model and the RMS error (px) per anchor."""
+    camera, image_size = how.camera, how.image_size
     world = np.concatenate([_anchor_corners(arena, i) for i in ids])
     px = np.concatenate([np.asarray(observed[i], dtype=np.float64).reshape(4, 2) for i in ids])
     if camera is not None:
         k = np.asarray(camera.camera_matrix, dtype=np.float64)
         d = np.asarray(camera.dist_coeffs, dtype=np.float64)
     else:
-        est = estimate_focal(world[:, :2], px, image_size, min_tilt_deg=min_tilt_deg, source=source)
+        est = estimate_focal(
+            world[:, :2], px, image_size, min_tilt_deg=how.min_tilt_deg, source=how.source
+        )
         c = principal_point(image_size)
         k = np.array([[est.focal_px, 0.0, c[0]], [0.0, est.focal_px, c[1]], [0.0, 0.0, 1.0]])
         d = np.zeros(5)
@@ -549,31 +568,29 @@ class PlaneMap:
 def fit_plane_map(
     medians: Mapping[int, FloatArray],
     arena: ArenaSpec,
+    fit: AnchorFit | None = None,
     *,
-    camera: CameraSpec | None,
-    image_size: tuple[int, int],
     naive_floor: bool = False,
-    min_tilt_deg: float = 10.0,
-    outlier_px: float = 3.0,
-    rest_px: float | None = None,
-    source: str = "the video",
     need_camera: bool = False,
+    **overrides: Unpack[AnchorFitParams],
 ) -> PlaneMap:
     """The map from pixels to the robot marker's plane, fitted to anchor corners (4, 2).
 
-    Without ``camera``, a marker on the floor (or ``naive_floor``) is mapped by the floor
-    homography of the anchors (unless ``need_camera``: the marker height is to be
-    measured); otherwise the camera is fitted (:func:`fit_camera_from_anchors`) and the
-    marker mapped through the plane z = height (z = 0 with ``naive_floor``: the published
-    method, for comparison).
+    ``fit`` and ``overrides`` say how the camera is fitted, as for
+    :func:`fit_camera_from_anchors`. Without a ``camera`` in them, a marker on the floor (or
+    ``naive_floor``) is mapped by the floor homography of the anchors (unless
+    ``need_camera``: the marker height is to be measured); otherwise the camera is fitted
+    and the marker mapped through the plane z = height (z = 0 with ``naive_floor``: the
+    published method, for comparison).
 
     Raises:
         TrackingError: fewer than 2 anchors, degenerate corners, no focal length.
     """
     # Every robot marker on the floor: the floor homography maps them all.
+    how = overridden(AnchorFit, fit, overrides)
     floor_only = all(r.height == 0.0 for r in arena.robots) and not need_camera
-    if camera is None and (floor_only or naive_floor):
-        ids = _usable_ids(medians, arena, source)
+    if how.camera is None and (floor_only or naive_floor):
+        ids = _usable_ids(medians, arena, how.source)
         world = np.concatenate([_anchor_corners(arena, i)[:, :2] for i in ids])
         px = np.concatenate([medians[i] for i in ids])
         w2i = fit_homography(world, px)
@@ -588,16 +605,7 @@ def fit_plane_map(
             reproj_err_px=rms,
             anchor_img={i: proj[4 * k : 4 * k + 4] for k, i in enumerate(ids)},
         )
-    model = fit_camera_from_anchors(
-        medians,
-        arena,
-        camera=camera,
-        image_size=image_size,
-        min_tilt_deg=min_tilt_deg,
-        outlier_px=outlier_px,
-        rest_px=rest_px,
-        source=source,
-    )
+    model = fit_camera_from_anchors(medians, arena, how)
     used = tuple(sorted(model.anchor_err_px))
     h_floor = None
     if naive_floor:
