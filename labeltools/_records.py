@@ -4,7 +4,8 @@ replaced.
 Reports and specs list their JSON keys once, as a string of names, instead of one
 ``"name": self.name`` line per key. A step's options record is its defaults, or the record
 given, with the single fields a caller names put over it (:func:`overridden`), once the
-names are known to be ones the step takes (:func:`check_keywords`).
+names are known to be ones the step takes (:func:`check_keywords`); :func:`resolved` does
+both, as every step taking ``options=`` plus single keywords does.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import dataclasses
 from collections.abc import Collection, Mapping
 from typing import Any, TypeVar
 
-__all__ = ["attrs", "check_keywords", "overridden"]
+__all__ = ["attrs", "check_keywords", "field_names", "overridden", "resolved"]
 
 _R = TypeVar("_R")
 
@@ -48,3 +49,33 @@ def check_keywords(step: str, given: Collection[str], takes: Collection[str]) ->
             f"{step}() got an unexpected keyword argument {unknown[0]!r}; it takes "
             f"{', '.join(sorted(takes))}"
         )
+
+
+def field_names(kind: type[Any]) -> tuple[str, ...]:
+    """The field names of the dataclass ``kind``, in order."""
+    return tuple(f.name for f in dataclasses.fields(kind))
+
+
+def resolved(
+    step: str,
+    kind: type[_R],
+    options: _R | None,
+    overrides: Mapping[str, Any],
+    *,
+    takes: Collection[str] | None = None,
+) -> _R:
+    """The options ``step`` runs with: ``options`` (default: ``kind()``) with ``overrides``.
+
+    ``takes`` are the keywords ``step`` accepts (default: every field of ``kind``).
+
+    Raises:
+        TypeError: a keyword ``step`` does not take (the message names those it does), or
+            ``options`` is not a ``kind``.
+        ParameterError: (or the record's own error) a value the options refuse.
+    """
+    check_keywords(step, overrides, field_names(kind) if takes is None else takes)
+    if options is not None and not isinstance(options, kind):
+        raise TypeError(
+            f"{step}() takes options as a {kind.__name__}, not a {type(options).__name__}"
+        )
+    return overridden(kind, options, overrides)

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
 
-from labeltools._records import overridden
+from labeltools._records import resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, Units
 from labeltools.camera import OnboardCamera, resolve_camera
 from labeltools.errors import InputError, ParameterError
@@ -273,7 +273,7 @@ def sync_frames(
             poses of several robots without ``robot``, or without that robot.
         ParameterError: ``offset_ms`` or ``max_gap_ms`` not finite or out of range.
     """
-    opts = overridden(SyncOptions, options, overrides)
+    opts = resolved("sync_frames", SyncOptions, options, overrides)
     job = prepare_sync(frames_src, poses, times=times, opts=opts, onboard_camera=onboard_camera)
     report = _write_dataset(out, job, overwrite=overwrite, progress=progress)
     return Path(out), report

@@ -44,7 +44,7 @@ import numpy as np
 import numpy.typing as npt
 
 from labeltools._codes import ObjArray, dictionary_strings, str_codes, used_codes
-from labeltools._records import attrs, check_keywords, overridden
+from labeltools._records import attrs, resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, nearest_in_sequence, pose_arrays
@@ -466,11 +466,6 @@ class GroupingParams(TypedDict, total=False):
     seed: int
 
 
-def _grouping(step: str, grouping: Grouping | None, overrides: Mapping[str, Any]) -> Grouping:
-    check_keywords(step, overrides, [f.name for f in dataclasses.fields(Grouping)])
-    return overridden(Grouping, grouping, overrides)
-
-
 def _check_enough_groups(
     groups: _Groups, g: Grouping, column: str, names: Sequence[str], fractions: Sequence[float]
 ) -> None:
@@ -708,7 +703,7 @@ def assign_splits(
         raise InputError("test and val are both 0: nothing to split off")
     return _run(
         frames,
-        _grouping("assign_splits", grouping, overrides),
+        resolved("assign_splits", Grouping, grouping, overrides),
         column="split",
         names=SPLIT_ORDER,
         fractions=(test, val, 1.0 - test - val),
@@ -730,7 +725,7 @@ def assign_folds(
     """
     if isinstance(folds, bool) or int(folds) != folds or folds < 2:
         raise InputError(f"folds must be an integer >= 2, got {folds!r}")
-    g = _grouping("assign_folds", grouping, overrides)
+    g = resolved("assign_folds", Grouping, grouping, overrides)
     k = int(folds)
     return _run(frames, g, column="fold", names=[str(i) for i in range(k)], fractions=[1.0 / k] * k)
 
@@ -759,7 +754,7 @@ def split_dataset(
     from labeltools.dataset import Dataset
     from labeltools.derived import deriving_source, write_kept
 
-    g = _grouping("split_dataset", grouping, overrides)
+    g = resolved("split_dataset", Grouping, grouping, overrides)
     stratify = g.stratify
     with deriving_source(dataset, output, overwrite=overwrite, image_roots=image_roots) as src:
         if isinstance(src, Dataset):

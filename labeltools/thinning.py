@@ -19,7 +19,6 @@ See docs/thinning.md.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from collections.abc import Mapping
@@ -31,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from labeltools._codes import str_codes
-from labeltools._records import attrs, check_keywords, overridden
+from labeltools._records import attrs, check_keywords, field_names, resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.grid import combine_keys, heading_bin, pose_arrays
@@ -416,10 +415,10 @@ class ThinParams(TypedDict, total=False):
 def _thin_options(
     step: str, options: ThinOptions | None, overrides: Mapping[str, Any]
 ) -> ThinOptions:
-    check_keywords(step, overrides, [f.name for f in dataclasses.fields(ThinOptions)])
+    check_keywords(step, overrides, field_names(ThinOptions))  # a misspelt threshold first
     if options is None and "threshold" not in overrides:
         raise TypeError(f"{step}() needs a threshold (a keyword, or in options)")
-    return overridden(ThinOptions, options, overrides)
+    return resolved(step, ThinOptions, options, overrides)
 
 
 @dataclass(frozen=True)

@@ -10,13 +10,12 @@ NumPy or Arrow), so ``labeltools import --help`` does not load the parsers.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias, TypedDict, TypeVar, get_args
 
-from labeltools._records import check_keywords, overridden
+from labeltools._records import check_keywords, field_names, resolved
 from labeltools.errors import ParameterError
 from labeltools.importers._report import ReportHook, quote
 
@@ -39,7 +38,6 @@ __all__ = [
     "WriteOptions",
     "WriteParams",
     "import_options",
-    "resolve_options",
 ]
 
 #: A COLD camera: ``std`` (perspective, ``std_cam/``) or ``omni`` (``omni_cam/``).
@@ -201,35 +199,6 @@ class SevenScenesImportParams(SevenScenesParams, WriteParams, total=False):
 _O = TypeVar("_O", ColdOptions, CambridgeOptions, SevenScenesOptions)
 
 
-def _field_names(kind: type[Any]) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(kind))
-
-
-def resolve_options(
-    kind: type[_O],
-    options: _O | None,
-    overrides: Mapping[str, Any],
-    *,
-    step: str,
-    takes: Collection[str] | None = None,
-) -> _O:
-    """``options`` (default: ``kind``'s defaults) with ``overrides`` put over its fields.
-
-    ``takes`` are the fields ``step`` takes as keywords (default: all of ``kind``'s).
-
-    Raises:
-        TypeError: a keyword ``step`` does not take (the message names those it does), or
-            ``options`` is not a ``kind``.
-        ParameterError: a value the options refuse.
-    """
-    check_keywords(step, overrides, _field_names(kind) if takes is None else takes)
-    if options is not None and not isinstance(options, kind):
-        raise TypeError(
-            f"{step}() takes options as a {kind.__name__}, not a {type(options).__name__}"
-        )
-    return overridden(kind, options, overrides)
-
-
 def import_options(
     kind: type[_O], options: _O | None, keywords: Mapping[str, Any], *, step: str
 ) -> tuple[_O, WriteOptions]:
@@ -242,8 +211,8 @@ def import_options(
             ``options`` is not a ``kind``.
         ParameterError: a value the options refuse.
     """
-    writes: tuple[str, ...] = _field_names(WriteOptions)
-    check_keywords(step, keywords, (*_field_names(kind), *writes))
+    writes: tuple[str, ...] = field_names(WriteOptions)
+    check_keywords(step, keywords, (*field_names(kind), *writes))
     overrides = {k: v for k, v in keywords.items() if k not in writes}
     write = WriteOptions(**{k: v for k, v in keywords.items() if k in writes})
-    return resolve_options(kind, options, overrides, step=step), write
+    return resolved(step, kind, options, overrides), write

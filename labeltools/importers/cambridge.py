@@ -35,6 +35,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from labeltools._records import resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.importers._common import (
@@ -68,7 +69,6 @@ from labeltools.importers._options import (
     CambridgeOptions,
     CambridgeParams,
     import_options,
-    resolve_options,
 )
 from labeltools.importers._report import BadLine, ImportReport, quote
 
@@ -482,7 +482,7 @@ def parse_cambridge(
             missing image.
         ParameterError: ``max_abs_position`` is not a positive finite number.
     """
-    opts = resolve_options(CambridgeOptions, options, overrides, step="parse_cambridge")
+    opts = resolved("parse_cambridge", CambridgeOptions, options, overrides)
     return _parse(Path(scenedir), opts)
 
 

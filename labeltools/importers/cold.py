@@ -46,6 +46,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from labeltools._records import field_names, resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError, ParameterError
 from labeltools.importers._cold_layout import (
@@ -88,7 +89,6 @@ from labeltools.importers._options import (
     ColdOptions,
     ColdParams,
     import_options,
-    resolve_options,
 )
 from labeltools.importers._report import BadLine, ImportReport, quote
 
@@ -116,7 +116,7 @@ __all__ = [
 POSE_SOURCE = "cold-filename"
 
 # The options parse_cold takes as keywords: all but odometry, which only import_cold reads.
-_PARSED = tuple(f.name for f in dataclasses.fields(ColdOptions) if f.name != "odometry")
+_PARSED = tuple(name for name in field_names(ColdOptions) if name != "odometry")
 
 _LISTING_RE = rf"^[ \t]*t\d+\.\d+_x{NUMBER}_y{NUMBER}_a{NUMBER}\.[A-Za-z]+[ \t]+[^ \t]+[ \t]*$"
 _NAME_RE = re.compile(rf"^t\d+\.\d+_x{NUMBER}_y{NUMBER}_a{NUMBER}\.[A-Za-z]+$")
@@ -661,7 +661,7 @@ def parse_cold(
             images are missing with ``require_images``, or there are no frames at all.
         ParameterError: ``camera``, ``lab`` or ``part`` is not valid.
     """
-    opts = resolve_options(ColdOptions, options, overrides, step="parse_cold", takes=_PARSED)
+    opts = resolved("parse_cold", ColdOptions, options, overrides, takes=_PARSED)
     frames, report, _ = _parse(_as_paths(seqdirs), opts, parallel)
     return frames, report
 

@@ -25,6 +25,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from labeltools._records import resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike
 from labeltools.errors import InputError
 from labeltools.importers._common import (
@@ -52,7 +53,6 @@ from labeltools.importers._options import (
     SevenScenesOptions,
     SevenScenesParams,
     import_options,
-    resolve_options,
 )
 from labeltools.importers._report import BadLine, ImportReport
 
@@ -466,7 +466,7 @@ def parse_7scenes(
             ``skip_bad_lines``), a sequence in both splits, or missing images with
             ``require_images``.
     """
-    opts = resolve_options(SevenScenesOptions, options, overrides, step="parse_7scenes")
+    opts = resolved("parse_7scenes", SevenScenesOptions, options, overrides)
     return _parse(Path(scenedir), opts)
 
 

@@ -33,7 +33,7 @@ from typing import Any, Unpack
 
 import numpy as np
 
-from labeltools._records import overridden
+from labeltools._records import resolved
 from labeltools._typing import BoolArray, FloatArray, IntArray, PathLike, UInt8Array
 from labeltools.arena import CameraSpec
 from labeltools.errors import InputError, ParameterError
@@ -674,7 +674,7 @@ def calibrate(
     spec = parse_board(board) if isinstance(board, str) else board
     final = Path(out)
     _check_suffix(final)
-    opts = overridden(CalibrateOptions, options, overrides)
+    opts = resolved("calibrate", CalibrateOptions, options, overrides)
     check_camera_output(final, overwrite=overwrite, inputs=[source])  # refuse before the work
     scan = scan_frames(source, spec, progress=progress)
     n_found = sum(d is not None for d in scan.detections)

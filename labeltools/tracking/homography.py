@@ -32,7 +32,7 @@ from typing import Any, TypedDict, Unpack
 
 import numpy as np
 
-from labeltools._records import overridden
+from labeltools._records import resolved
 from labeltools._typing import FloatArray
 from labeltools.arena import ArenaSpec, CameraSpec
 from labeltools.errors import TrackingError
@@ -396,7 +396,7 @@ def fit_camera_from_anchors(
     Raises:
         TrackingError: fewer than 2 anchors, or the focal length cannot be estimated.
     """
-    how = overridden(AnchorFit, fit, overrides)
+    how = resolved("fit_camera_from_anchors", AnchorFit, fit, overrides)
     outlier_px, rest_px = how.outlier_px, how.rest_px
     ids = _usable_ids(observed, arena, how.source)
     dropped: list[int] = []
@@ -587,7 +587,7 @@ def fit_plane_map(
         TrackingError: fewer than 2 anchors, degenerate corners, no focal length.
     """
     # Every robot marker on the floor: the floor homography maps them all.
-    how = overridden(AnchorFit, fit, overrides)
+    how = resolved("fit_plane_map", AnchorFit, fit, overrides)
     floor_only = all(r.height == 0.0 for r in arena.robots) and not need_camera
     if how.camera is None and (floor_only or naive_floor):
         ids = _usable_ids(medians, arena, how.source)
